@@ -1,0 +1,27 @@
+# The two commands of the README live here.
+#   make run   - set up the environment, run Simulation 1 as a multi-process fleet, write its report
+#   make test  - set up the environment if needed, run the whole test suite
+PY ?= python3
+VENV ?= .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+
+.PHONY: run test bench clean
+
+$(STAMP): pyproject.toml
+	$(PY) -m venv $(VENV)
+	$(BIN)/pip install --quiet --upgrade pip
+	$(BIN)/pip install --quiet -e '.[test,plot]'
+	touch $(STAMP)
+
+run: $(STAMP)
+	$(BIN)/auvfleet demo
+
+test: $(STAMP)
+	$(BIN)/python -m pytest -q
+
+bench: $(STAMP)
+	$(BIN)/python bench/bench_dynamics.py
+
+clean:
+	rm -rf $(VENV) runs
