@@ -1,0 +1,43 @@
+"""Fixed-step classical Runge-Kutta (RK4) with sub-stepping; model-agnostic and batch-transparent."""
+from __future__ import annotations
+
+from typing import Callable
+
+import numpy as np
+
+Derivative = Callable[[np.ndarray, np.ndarray], np.ndarray]
+
+
+def rk4_step(f: Derivative, x, u, dt: float, substeps: int = 1) -> np.ndarray:
+    """Advance ``x`` by ``dt`` with ``substeps`` RK4 steps of ``dt / substeps``, ``u`` held constant.
+
+    ``f(x, u) -> xdot`` must accept whatever shape ``x`` has ((12,) or (N, 12) for the plant), so a
+    batch of states is integrated with one ``f`` call per stage.
+    """
+    if substeps < 1:
+        raise ValueError(f"substeps must be >= 1, got {substeps}")
+    x = np.asarray(x, dtype=float)
+    h = dt / substeps
+    h2, h6 = 0.5 * h, h / 6.0
+    for _ in range(substeps):
+        k1 = f(x, u)
+        k2 = f(x + h2 * k1, u)
+        k3 = f(x + h2 * k2, u)
+        k4 = f(x + h * k3, u)
+        x = x + h6 * (k1 + 2.0 * (k2 + k3) + k4)
+    return x
+
+
+def simulate(f: Derivative, x0, u_fn: Callable[[float, np.ndarray], np.ndarray], dt: float,
+             steps: int, substeps: int = 1) -> tuple[np.ndarray, np.ndarray]:
+    """Integrate ``steps`` steps from ``x0``; ``u_fn(t, x)`` gives the input held over each step.
+
+    Returns ``(t, xs)`` with ``t`` (steps+1,) and ``xs`` (steps+1, *x0.shape).
+    """
+    x = np.asarray(x0, dtype=float)
+    xs = np.empty((steps + 1,) + x.shape)
+    xs[0] = x
+    for k in range(steps):
+        x = rk4_step(f, x, u_fn(k * dt, x), dt, substeps)
+        xs[k + 1] = x
+    return dt * np.arange(steps + 1), xs
