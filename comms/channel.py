@@ -1,0 +1,141 @@
+"""Acoustic channel model between two vehicles, in simulation time (pure: no zenoh, no clocks).
+
+Every estimate broadcast goes through one :class:`Link` per (sender, receiver) pair:
+
+- range: a message whose transmitter-receiver distance (true positions, 2-D) exceeds ``range_m``
+  is dropped ("range");
+- loss: with ``burst_length`` <= 1 each message is lost independently with ``loss_prob``
+  ("loss"); with ``burst_length`` > 1 a two-state Gilbert-Elliott chain (good: delivered, bad:
+  lost, "burst") steps once per message, with
+
+      r = P(bad -> good)  = 1 / burst_length                  (mean bad sojourn = burst_length)
+      p = P(good -> bad)  = loss_prob * r / (1 - loss_prob)   (stationary P(bad) = p/(p+r) = loss_prob)
+
+  which needs ``loss_prob <= burst_length / (1 + burst_length)`` (p <= 1). The chain starts in its
+  stationary distribution and keeps stepping on messages dropped for range;
+- delay: a delivered message arrives at ``t_send + delay_s + U(0, jitter_s)``; a dropped one has
+  ``t_arrive = inf``.
+
+Every :meth:`Link.transmit` call draws exactly :data:`DRAWS_PER_CALL` uniforms whatever the
+outcome, so a link's outcomes are a pure function of (seed, sender, receiver, number of calls).
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import NamedTuple
+
+from config.fields import param
+from config.seeding import rng
+
+DRAWS_PER_CALL = 3  # [chain step / Bernoulli loss, unused-or-loss, jitter]
+_EPS_T = 1e-9       # tolerance on schedule comparisons (sums of float time steps)
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class ChannelParams:
+    """Acoustic link between two vehicles."""
+
+    loss_prob: float = param(0.0, "", "design", "stationary probability that a message is lost")
+    burst_length: float = param(0.0, "messages", "design",
+                                "mean loss-burst length; 0 or 1 = independent (Bernoulli) losses, "
+                                "> 1 = Gilbert-Elliott")
+    delay_s: float = param(0.5, "s", "design (~750 m at 1500 m/s sound speed)", "fixed propagation delay")
+    jitter_s: float = param(0.2, "s", "design", "uniform extra delay in [0, jitter_s]")
+    range_m: float = param(1500.0, "m", "design", "messages beyond this distance are dropped")
+    min_interval_s: float = param(4.0, "s", "design", "per-sender minimum interval between estimate broadcasts")
+
+    def __post_init__(self) -> None:
+        for name in ("loss_prob", "burst_length", "delay_s", "jitter_s", "range_m", "min_interval_s"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                raise ValueError(f"{name} must be a finite number, got {v!r}")
+        if not 0.0 <= self.loss_prob <= 1.0:
+            raise ValueError(f"loss_prob must be in [0, 1], got {self.loss_prob!r}")
+        if self.burst_length < 0.0 or 0.0 < self.burst_length < 1.0:
+            raise ValueError(f"burst_length must be 0 or >= 1 (messages), got {self.burst_length!r}")
+        if self.gilbert_elliott and self.loss_prob > self.burst_length / (1.0 + self.burst_length):
+            raise ValueError(
+                f"loss_prob {self.loss_prob} is not reachable with mean burst {self.burst_length}: "
+                f"Gilbert-Elliott needs loss_prob <= burst_length/(1+burst_length) = "
+                f"{self.burst_length / (1.0 + self.burst_length):.4g}")
+        for name in ("delay_s", "jitter_s", "min_interval_s"):
+            if getattr(self, name) < 0.0:
+                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)!r}")
+        if self.range_m <= 0.0:
+            raise ValueError(f"range_m must be > 0, got {self.range_m!r}")
+
+    @property
+    def gilbert_elliott(self) -> bool:
+        """True when losses come in bursts (``burst_length > 1``)."""
+        return self.burst_length > 1.0
+
+    def transition_probs(self) -> tuple[float, float]:
+        """Gilbert-Elliott ``(p, r)``: P(good -> bad), P(bad -> good) per message."""
+        if not self.gilbert_elliott:
+            return self.loss_prob, 1.0 - self.loss_prob  # memoryless chain: same marginals
+        r = 1.0 / self.burst_length
+        if self.loss_prob >= 1.0:
+            return 1.0, 0.0
+        return self.loss_prob * r / (1.0 - self.loss_prob), r
+
+
+class Delivery(NamedTuple):
+    """Outcome of one transmission. ``t_arrive`` is ``inf`` when not delivered."""
+
+    delivered: bool
+    t_arrive: float
+    reason: str  # "ok" | "loss" | "burst" | "range"
+
+
+class Link:
+    """The one-way acoustic link ``sender -> receiver``, with its own random stream
+    ``config.seeding.rng(seed, "channel", sender, receiver)``."""
+
+    def __init__(self, params: ChannelParams, seed: int, sender: int, receiver: int) -> None:
+        self.params = params
+        self.sender = sender
+        self.receiver = receiver
+        self._rng = rng(seed, "channel", sender, receiver)
+        self._p, self._r = params.transition_probs()
+        # Initial chain state from the stationary distribution (one draw, at construction).
+        self._bad = bool(self._rng.random() < params.loss_prob) if params.gilbert_elliott else False
+        self.calls = 0
+
+    def transmit(self, seq: int, t_send: float, tx_pos, rx_pos) -> Delivery:
+        """Send message ``seq`` at sim time ``t_send`` from true position ``tx_pos`` to ``rx_pos``
+        (x, y[, z]; only x, y are used). ``seq`` is bookkeeping only: it does not change the draws."""
+        u_chain, u_loss, u_jit = self._rng.random(DRAWS_PER_CALL)
+        self.calls += 1
+        P = self.params
+        if P.gilbert_elliott:
+            # one chain step per message: good -> bad with p, bad -> good with r
+            self._bad = (u_chain >= self._r) if self._bad else (u_chain < self._p)
+            lost, why = self._bad, "burst"
+        else:
+            lost, why = bool(u_loss < P.loss_prob), "loss"
+        if math.hypot(tx_pos[0] - rx_pos[0], tx_pos[1] - rx_pos[1]) > P.range_m:
+            return Delivery(False, math.inf, "range")
+        if lost:
+            return Delivery(False, math.inf, why)
+        return Delivery(True, float(t_send) + P.delay_s + P.jitter_s * float(u_jit), "ok")
+
+
+class SendSchedule:
+    """Sender-side rate limit: at most one broadcast per ``min_interval_s`` of sim time."""
+
+    def __init__(self, min_interval_s: float) -> None:
+        if isinstance(min_interval_s, bool) or not math.isfinite(min_interval_s) or min_interval_s < 0:
+            raise ValueError(f"min_interval_s must be a finite number >= 0, got {min_interval_s!r}")
+        self.min_interval_s = float(min_interval_s)
+        self.last: float | None = None
+
+    def due(self, t: float) -> bool:
+        """True when a broadcast at sim time ``t`` is allowed (always for the first one)."""
+        if self.last is None:
+            return True
+        return t - self.last >= self.min_interval_s - _EPS_T * max(1.0, abs(t))
+
+    def mark(self, t: float) -> None:
+        """Record a broadcast at sim time ``t``."""
+        self.last = float(t)
