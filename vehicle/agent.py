@@ -1,0 +1,217 @@
+"""One AUV as a pure model: plant, noise, sensors, SP-UKF, peer table, guidance, autopilot.
+
+The agent knows nothing about processes or zenoh. A shell (the zenoh vehicle process or the
+in-process runner) feeds it, for every world tick: the obstacles it senses, the peers' estimate
+messages delivered by the transport, and the tick's end time; the agent runs its sample loop up to
+that time and hands back the estimate messages it broadcast. Everything it draws comes from streams
+of the run seed, so a run is a function of the scenario and seed alone.
+
+Per sample of period T (all in simulation time):
+  1. deliver channel-delayed peer messages that have arrived; predict peer beliefs to t
+  2. measure the true state (+ Gauss-Markov noise, NaN on faults); SP-UKF update
+  3. guidance on the estimate: force (eq. 2), conditioning (Table 3) -> command c
+  4. autopilot (eqs. 41-45) -> actuators; broadcast an estimate if the modem is free
+  5. plant RK4 over T with process noise; SP-UKF predict with the same actuator values
+"""
+from __future__ import annotations
+
+import heapq
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from comms.channel import Link, SendSchedule
+from comms.messages import Estimate
+from config.seeding import rng
+from vehicle import state as S
+from vehicle.control import ControllerState, autopilot
+from vehicle.dynamics import derivative
+from vehicle.estimation import SPUKF
+from vehicle.guidance.conditioning import condition
+from vehicle.guidance.field import total_force
+from vehicle.integrator import rk4_step
+from vehicle.noise import GaussMarkovBank, ProcessNoise
+from vehicle.peers import PeerTable
+from vehicle.sensors import measure
+
+
+def initial_state(spec) -> np.ndarray:
+    x = np.zeros(S.N_STATES)
+    x[S.U] = spec.speed
+    x[S.X], x[S.Y] = spec.position
+    x[S.Z] = spec.depth_m
+    x[S.PSI] = math.radians(spec.heading_deg)
+    return x
+
+
+def ground_velocity(x: np.ndarray) -> np.ndarray:
+    """Horizontal over-ground velocity (NED) from body velocities and heading (level flight)."""
+    c, s = math.cos(x[S.PSI]), math.sin(x[S.PSI])
+    return np.array([x[S.U] * c - x[S.V] * s, x[S.U] * s + x[S.V] * c])
+
+
+def _wrap(a: float) -> float:
+    return (a + math.pi) % (2 * math.pi) - math.pi
+
+
+@dataclass
+class Delivery:
+    t_arrive: float
+    sender: int
+    seq: int
+    msg: Estimate
+
+    def __lt__(self, other: "Delivery") -> bool:
+        return (self.t_arrive, self.sender, self.seq) < (other.t_arrive, other.sender, other.seq)
+
+
+class VehicleAgent:
+    """The pure model of one vehicle of a scenario."""
+
+    def __init__(self, scenario, vid: int, log=None) -> None:
+        self.sc = scenario
+        self.id = vid
+        spec = next(v for v in scenario.vehicles if v.id == vid)
+        seed = scenario.seed
+        self.plant = scenario.plant
+        self.T = scenario.guidance.T
+        clock = scenario.clock
+        ratio = clock.tick_s / self.T
+        if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
+            raise ValueError(f"clock.tick_s ({clock.tick_s}) must be a whole multiple of guidance.T ({self.T})")
+        self.samples_per_tick = int(round(ratio))
+        self.plant_substeps = max(1, int(round(self.T / scenario.estimator.plant_dt)))   # plant RK4 step
+        self.log = log or (lambda kind, **f: None)
+
+        self.x = initial_state(spec)
+        self.noise = GaussMarkovBank(scenario.measurement_noise, rng(seed, "vehicle", vid, "measurement"), self.T)
+        for f in scenario.faults:
+            if f.vehicle == vid:
+                self.noise.force_fault(f.channel_indices, f.start_s, f.start_s + f.duration_s)
+        self.proc = ProcessNoise(scenario.process_noise, rng(seed, "vehicle", vid, "process"), self.T)
+        self.ukf = SPUKF(scenario.estimator, self.plant, self.x.copy(), dt=self.T)
+        self.peers = PeerTable(vid, scenario.peers)
+        self.links = {j: Link(scenario.channel, seed, j, vid) for j in scenario.ids if j != vid}
+        self.schedule = SendSchedule(scenario.channel.min_interval_s)
+        self.ctrl = ControllerState()
+        self.u_act = np.zeros(S.N_INPUTS)
+        self.obstacles: list = []
+        self.waypoint = np.asarray(scenario.mission.waypoint, float)
+        self.depth_c = scenario.mission.depth_m
+        self.t = 0.0
+        self.k_sample = 0
+        self.seq = 0
+        self.pending: list[Delivery] = []
+        self.counts = {"rx": 0, "rx_delivered": 0, "rx_loss": 0, "rx_burst": 0, "rx_range": 0,
+                       "rx_stale": 0, "tx": 0}
+        self.log("start", vehicle=vid, x=self.x, t=self.t, samples_per_tick=self.samples_per_tick)
+
+    # -- inputs from the shell ---------------------------------------------------------------
+    def sense(self, obstacles: list) -> None:
+        """The obstacles the world says are within sonar range this tick."""
+        self.obstacles = list(obstacles)
+
+    def hear(self, msg: Estimate) -> None:
+        """A peer's estimate message reached this vehicle's modem (the transport delivered it).
+
+        The channel model decides, from this link's own random stream, whether the acoustic medium
+        lost it and when it arrives. Must be called in (sender, seq) order within a tick."""
+        link = self.links.get(msg.sender)
+        self.counts["rx"] += 1
+        if link is None:
+            return
+        d = link.transmit(msg.seq, msg.t, np.asarray(msg.tx_pos, float), self.x[S.X:S.Z])
+        self.counts["rx_" + d.reason if d.reason != "ok" else "rx_delivered"] += 1
+        self.log("rx", t=self.t, sender=msg.sender, seq=msg.seq, t_send=msg.t, delivered=d.delivered,
+                 t_arrive=d.t_arrive, reason=d.reason)
+        if d.delivered:
+            heapq.heappush(self.pending, Delivery(d.t_arrive, msg.sender, msg.seq, msg))
+
+    def forget_peer(self, peer: int) -> None:
+        """The world reports ``peer`` dead: drop its belief and anything still in flight from it."""
+        self.peers.forget(peer)
+        self.pending = [d for d in self.pending if d.sender != peer]
+        heapq.heapify(self.pending)
+
+    # -- the sample loop ---------------------------------------------------------------------
+    def advance(self, n_samples: int | None = None) -> list[Estimate]:
+        """Run ``n_samples`` samples (default: one tick). Returns the estimates broadcast."""
+        out: list[Estimate] = []
+        for _ in range(self.samples_per_tick if n_samples is None else n_samples):
+            msg = self._sample()
+            if msg is not None:
+                out.append(msg)
+        return out
+
+    def _sample(self) -> Estimate | None:
+        t = self.t
+        while self.pending and self.pending[0].t_arrive <= t + 1e-9:
+            d = heapq.heappop(self.pending)
+            m = d.msg
+            cov = np.asarray(m.cov, float).reshape(4, 4)
+            state = np.array([m.pos[0], m.pos[1], m.vel[0], m.vel[1]], float)
+            if not self.peers.receive(peer=m.sender, seq=m.seq, t_source=m.t, state=state, cov=cov, t_now=t):
+                self.counts["rx_stale"] += 1
+        self.peers.advance(t)
+
+        noise = self.noise.sample(t)
+        y = measure(self.x, noise)
+        report = self.ukf.update(y)
+        xh = self.ukf.x
+
+        pos = xh[S.X:S.Z]
+        vel = ground_velocity(xh)
+        f, parts = total_force(pos, vel, self.waypoint, self.obstacles, self.peers.positions(),
+                               self.sc.guidance)
+        cmd = condition(f, xh[S.U], xh[S.PSI], xh[S.R], self.sc.guidance)
+        u_act, self.ctrl = autopilot(xh, cmd, self.depth_c, self.ctrl, self.sc.control, self.plant)
+        self.u_act = np.asarray(u_act, float)
+
+        msg = None
+        if self.schedule.due(t):
+            self.schedule.mark(t)
+            self.seq += 1
+            P = self.ukf.P
+            idx = [S.X, S.Y]
+            cov = np.zeros((4, 4))
+            cov[:2, :2] = P[np.ix_(idx, idx)]
+            # velocity covariance from body-velocity and heading covariance (first order)
+            c, s = math.cos(xh[S.PSI]), math.sin(xh[S.PSI])
+            J = np.array([[c, -s, -xh[S.U] * s - xh[S.V] * c], [s, c, xh[S.U] * c - xh[S.V] * s]])
+            jdx = [S.U, S.V, S.PSI]
+            cov[2:, 2:] = J @ P[np.ix_(jdx, jdx)] @ J.T
+            cov = 0.5 * (cov + cov.T)
+            msg = Estimate(sender=self.id, seq=self.seq, t=t, pos=tuple(float(v) for v in xh[S.X:S.PHI]),
+                           vel=(float(vel[0]), float(vel[1])), heading=float(_wrap(xh[S.PSI])),
+                           speed=float(xh[S.U]), cov=tuple(float(v) for v in cov.ravel()),
+                           tx_pos=(float(self.x[S.X]), float(self.x[S.Y])))
+            self.counts["tx"] += 1
+            self.log("tx", t=t, seq=self.seq)
+
+        if self.k_sample % self.sc.logging.step_every == 0:
+            self.log("step", t=t, x=self.x, xhat=xh, Pdiag=np.diag(self.ukf.P), y=y, u=self.u_act,
+                     cmd=(cmd.udot_c, cmd.u_c, cmd.r_c, cmd.psi_c), force=f,
+                     peers=self.peers.ids(), peer_pos=self.peers.positions(),
+                     peer_var=[float(np.trace(self.peers.beliefs[p].cov[:2, :2])) for p in self.peers.ids()],
+                     peer_age=[t - self.peers.beliefs[p].t_source for p in self.peers.ids()],
+                     used=getattr(report, "used", None), gated=getattr(report, "gated", None),
+                     nobs=len(self.obstacles))
+
+        xn = rk4_step(lambda x, u: derivative(x, u, self.plant), self.x, self.u_act, self.T,
+                      substeps=self.plant_substeps)
+        self.x = self.proc.inject(xn, self.proc.sample(), self.T)
+        self.ukf.predict(self.u_act)
+        self.k_sample += 1
+        self.t = self.k_sample * self.T
+        return msg
+
+    # -- outputs to the shell ---------------------------------------------------------------
+    @property
+    def truth(self) -> np.ndarray:
+        return self.x.copy()
+
+    def finish(self) -> None:
+        self.log("end", t=self.t, x=self.x, counts=self.counts,
+                 ukf_counts=dict(getattr(self.ukf, "counts", {})),
+                 peers_dropped=self.peers.dropped)

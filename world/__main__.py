@@ -1,0 +1,34 @@
+"""``python -m world``: run the world process of a fleet (normally started by ``auvfleet run``)."""
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from comms.auth import secret_from_env
+from config.schema import ConfigError
+from config.scenario import load_scenario
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m world", description=__doc__)
+    ap.add_argument("--scenario", required=True, type=Path, help="scenario TOML (resolved)")
+    ap.add_argument("--run-dir", required=True, type=Path, help="run folder (logs go to RUN_DIR/logs)")
+    ap.add_argument("--endpoint", required=True, help="zenoh endpoint to listen on")
+    ap.add_argument("--run-id", required=True, help="run id (zenoh namespace auvfleet/<run-id>)")
+    ap.add_argument("--seed", type=int, default=None, help="override the scenario's seed")
+    ap.add_argument("--join-timeout", type=float, default=60.0, help="seconds to wait for vehicles")
+    args = ap.parse_args(argv)
+    try:
+        scenario = load_scenario(args.scenario, seed=args.seed)
+    except ConfigError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    from world.node import WorldNode
+    node = WorldNode(scenario, endpoint=args.endpoint, run_id=args.run_id, run_dir=args.run_dir,
+                     secret=secret_from_env(), join_s=args.join_timeout)
+    return node.run()
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,101 @@
+"""The world's per-tick bookkeeping, shared by the zenoh world process and the in-process runner.
+
+It owns the obstacle map and the clock: for every tick it decides what each live vehicle senses and
+builds the :class:`Tick` message (with each sender's cumulative estimate count, which makes the
+lockstep exact); it takes in the vehicles' true states and acknowledgements, tracks collisions and
+clearances, and decides when the run ends. Pure bookkeeping: no clocks, no transport.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from comms.messages import Sensing, Tick
+from vehicle.agent import initial_state
+from world.clock import tick_time
+from world.model import WorldTracker, sensed
+
+
+class WorldCore:
+    def __init__(self, scenario, log=None) -> None:
+        self.sc = scenario
+        self.log = log or (lambda kind, **f: None)
+        self.obstacles = list(scenario.obstacles)
+        self.obstacle_dicts = [ob.to_dict() for ob in self.obstacles]
+        wp = scenario.world
+        radius = wp.arrival_radius_m or 3.0 * scenario.guidance.f
+        self.tracker = WorldTracker(ids=list(scenario.ids), arrival_radius=radius,
+                                    settle_time=wp.settle_time_s)
+        self.truth: dict[int, np.ndarray] = {v.id: initial_state(v) for v in scenario.vehicles}
+        self.alive: list[int] = sorted(scenario.ids)
+        self.dead: dict[int, dict] = {}
+        self.counts: dict[int, int] = {vid: 0 for vid in scenario.ids}
+        self.k = 0
+        self.stop_reason: str | None = None
+        self.log("world_start", ids=self.alive, obstacles=self.obstacle_dicts,
+                 waypoint=list(scenario.mission.waypoint), arrival_radius=radius)
+        self.tracker.observe(0.0, self.truth, self.obstacles, scenario.mission.waypoint,
+                             wp.collision_distance_m)
+
+    @property
+    def t(self) -> float:
+        return tick_time(self.k, self.sc.clock)
+
+    def sensing(self, vid: int) -> Sensing:
+        """What vehicle ``vid`` senses at the start of the current tick (from its true position)."""
+        idx = sensed(self.obstacles, self.truth[vid][6:8], self.sc.world.sonar_range_m)
+        obs = tuple({**self.obstacle_dicts[i], "id": i} for i in idx)
+        return Sensing(k=self.k, vehicle=vid, t=self.t, obstacles=obs)
+
+    def tick(self, stop: bool = False) -> Tick:
+        return Tick(k=self.k, t=self.t, dt=self.sc.clock.tick_s,
+                    counts={vid: self.counts[vid] for vid in sorted(self.counts)}, stop=stop,
+                    alive=tuple(self.alive))
+
+    def on_result(self, vid: int, k: int, x: np.ndarray, sent: int) -> None:
+        """Vehicle ``vid`` finished tick ``k``: its true state at the tick's end and its send count."""
+        if k != self.k or vid not in self.alive:
+            return
+        self.truth[vid] = np.asarray(x, float)
+        self.counts[vid] = int(sent)
+
+    def on_death(self, vid: int, reason: str, wall_detect_s: float | None = None) -> None:
+        if vid in self.alive:
+            self.alive.remove(vid)
+            self.dead[vid] = {"t": self.t, "k": self.k, "reason": reason, "detect_s": wall_detect_s}
+            self.log("death", vehicle=vid, t=self.t, k=self.k, reason=reason, detect_s=wall_detect_s)
+
+    def end_tick(self) -> bool:
+        """Close the current tick once every live vehicle reported. Returns True if the run ends."""
+        t_end = tick_time(self.k + 1, self.sc.clock)
+        live_truth = {vid: self.truth[vid] for vid in self.alive}
+        self.tracker.observe(t_end, live_truth, self.obstacles, self.sc.mission.waypoint,
+                             self.sc.world.collision_distance_m)
+        self.log("truth", k=self.k, t=t_end, ids=list(self.alive),
+                 x=[self.truth[v] for v in self.alive])
+        self.k += 1
+        if not self.alive:
+            self.stop_reason = "no vehicles alive"
+        elif self.tracker.settled(t_end, self.alive):
+            self.stop_reason = "settled"
+        elif t_end >= self.sc.world.t_max_s - 1e-9:
+            self.stop_reason = "time limit"
+        return self.stop_reason is not None
+
+    def summary(self) -> dict:
+        tr = self.tracker
+        return {"stop_reason": self.stop_reason, "t_end": self.t, "ticks": self.k,
+                "alive": list(self.alive), "dead": {str(k): v for k, v in self.dead.items()},
+                "collisions": tr.collisions, "min_clearance": tr.min_clearance,
+                "min_separation": tr.min_separation,
+                "arrived_since": {str(k): v for k, v in tr.arrived_since.items()}}
+
+    def finish(self) -> dict:
+        s = self.summary()
+        self.log("world_end", **s)
+        return s
+
+
+def obstacles_from_sensing(obstacle_dicts) -> list:
+    """Obstacle shapes from the dicts of a :class:`Sensing` message (their ``id`` key dropped)."""
+    from world.obstacles import obstacle_from_dict
+    return [obstacle_from_dict({k: v for k, v in d.items() if k != "id"}) for d in obstacle_dicts]

@@ -1,0 +1,278 @@
+"""``auvfleet run``: launch a fleet as real OS processes and supervise it.
+
+The launcher writes the run folder (resolved scenario, seed, versions, run id), creates the run's
+secret (handed to the children in their environment, never on a command line, never logged), starts
+the world process and one process per vehicle with ``subprocess`` (never ``fork``), relays progress,
+and shuts everything down cleanly on Ctrl-C, SIGTERM or any failure. :class:`Supervisor` is the one
+place that starts, watches and stops processes.
+"""
+from __future__ import annotations
+
+import json
+import os
+import platform
+import queue
+import signal
+import subprocess
+import sys
+import threading
+import time
+import uuid
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from comms.auth import new_secret, secret_to_env
+from comms.zenoh_config import endpoint_for_run
+
+SECRET_ENV = "AUVFLEET_SECRET"
+
+
+def versions() -> dict:
+    out = {"python": platform.python_version(), "platform": platform.platform()}
+    for mod in ("numpy", "scipy", "zenoh", "filterpy", "msgpack"):
+        try:
+            m = __import__(mod)
+            out[mod] = getattr(m, "__version__", "?")
+        except Exception:
+            out[mod] = None
+    try:
+        from importlib.metadata import version
+        out["auvfleet"] = version("auvfleet")
+        out["eclipse-zenoh"] = version("eclipse-zenoh")
+    except Exception:
+        pass
+    return out
+
+
+@dataclass
+class Child:
+    name: str
+    proc: subprocess.Popen
+    started: float
+    returncode: int | None = None
+    ended: float | None = None
+
+
+@dataclass
+class Supervisor:
+    """Starts, watches and stops the processes of one run."""
+
+    run_dir: Path
+    env: dict
+    children: dict[str, Child] = field(default_factory=dict)
+    events: "queue.Queue[dict]" = field(default_factory=queue.Queue)
+
+    def start(self, name: str, argv: list[str], *, read_events: bool = False) -> Child:
+        logs = self.run_dir / "logs"
+        logs.mkdir(parents=True, exist_ok=True)
+        err = open(logs / f"{name}.err", "ab")
+        out = subprocess.PIPE if read_events else open(logs / f"{name}.out", "ab")
+        proc = subprocess.Popen(argv, stdout=out, stderr=err, stdin=subprocess.DEVNULL, env=self.env,
+                                cwd=os.getcwd(), start_new_session=True)
+        child = Child(name, proc, time.time())
+        self.children[name] = child
+        if read_events:
+            threading.Thread(target=self._read_events, args=(name, proc), daemon=True).start()
+        return child
+
+    def _read_events(self, name: str, proc: subprocess.Popen) -> None:
+        for line in proc.stdout:   # type: ignore[union-attr]
+            try:
+                ev = json.loads(line)
+            except ValueError:
+                continue
+            if isinstance(ev, dict):
+                ev["_from"] = name
+                self.events.put(ev)
+
+    def poll(self) -> list[Child]:
+        """Children that ended since the last poll."""
+        ended = []
+        for c in self.children.values():
+            if c.returncode is None and c.proc.poll() is not None:
+                c.returncode, c.ended = c.proc.returncode, time.time()
+                ended.append(c)
+        return ended
+
+    def running(self) -> list[Child]:
+        return [c for c in self.children.values() if c.returncode is None and c.proc.poll() is None]
+
+    def stop_all(self, grace_s: float = 5.0) -> None:
+        """SIGTERM everybody still running, then SIGKILL whoever is left after ``grace_s``."""
+        for c in self.running():
+            try:
+                c.proc.send_signal(signal.SIGTERM)
+            except ProcessLookupError:
+                pass
+        deadline = time.monotonic() + grace_s
+        for c in self.children.values():
+            left = max(0.0, deadline - time.monotonic())
+            try:
+                c.proc.wait(timeout=left)
+            except subprocess.TimeoutExpired:
+                c.proc.kill()
+                c.proc.wait()
+        self.poll()
+
+    def wait_all(self, timeout_s: float) -> bool:
+        deadline = time.monotonic() + timeout_s
+        for c in self.children.values():
+            try:
+                c.proc.wait(timeout=max(0.0, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                return False
+        self.poll()
+        return True
+
+
+class Progress:
+    """One status line: sim time, real-time factor, vehicles alive."""
+
+    def __init__(self, stream=sys.stderr, every_s: float = 2.0) -> None:
+        self.stream = stream
+        self.tty = stream.isatty()
+        self.every_s = every_s
+        self.last = 0.0
+
+    def show(self, ev: dict, t_max: float, n: int) -> None:
+        now = time.monotonic()
+        if not self.tty and now - self.last < self.every_s:
+            return
+        self.last = now
+        line = (f"t = {ev['t']:7.1f} / {t_max:.0f} s   x{ev.get('rtf', 0):5.1f} real time   "
+                f"alive {len(ev.get('alive', []))}/{n}")
+        if self.tty:
+            self.stream.write("\r" + line)
+        else:
+            self.stream.write(line + "\n")
+        self.stream.flush()
+
+    def done(self) -> None:
+        if self.tty:
+            self.stream.write("\n")
+            self.stream.flush()
+
+
+def default_run_dir(scenario, root: Path = Path("runs")) -> Path:
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    base = root / f"{scenario.run.name}-s{scenario.seed}-{stamp}"
+    p, i = base, 1
+    while p.exists():
+        i += 1
+        p = Path(f"{base}-{i}")
+    return p
+
+
+def prepare_run_dir(scenario, run_dir: Path, run_id: str, extra: dict | None = None) -> Path:
+    run_dir.mkdir(parents=True, exist_ok=True)
+    (run_dir / "logs").mkdir(exist_ok=True)
+    resolved = run_dir / "scenario.toml"
+    resolved.write_text(scenario.to_toml())
+    info = {"scenario": scenario.source, "name": scenario.run.name, "seed": scenario.seed,
+            "run_id": run_id, "versions": versions(), "argv": sys.argv,
+            "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"), **(extra or {})}
+    (run_dir / "run.json").write_text(json.dumps(info, indent=2))
+    return resolved
+
+
+def launch(scenario, run_dir: Path, *, quiet: bool = False, inherit_signals: bool = True,
+           on_event=None, join_timeout_s: float = 60.0) -> dict:
+    """Run ``scenario`` as a multi-process fleet. Returns the run record written to run.json."""
+    run_dir = Path(run_dir)
+    run_id = uuid.uuid4().hex[:12]
+    resolved = prepare_run_dir(scenario, run_dir, run_id, {"mode": "processes"})
+    endpoint = endpoint_for_run(scenario.zenoh, run_dir, run_id)
+    env = dict(os.environ)
+    env[SECRET_ENV] = secret_to_env(new_secret())
+    env["PYTHONUNBUFFERED"] = "1"
+    env.setdefault("RUST_LOG", "error")
+    sup = Supervisor(run_dir, env)
+    progress = None if quiet else Progress()
+    status = {"status": "running"}
+    interrupted: list[str] = []
+
+    old_handlers = {}
+    if inherit_signals and threading.current_thread() is threading.main_thread():
+        def on_signal(signum, _frame):
+            interrupted.append(signal.Signals(signum).name)
+        for s in (signal.SIGINT, signal.SIGTERM):
+            old_handlers[s] = signal.signal(s, on_signal)
+
+    common = ["--scenario", str(resolved), "--run-dir", str(run_dir), "--run-id", run_id]
+    t0 = time.monotonic()
+    world_end: dict | None = None
+    try:
+        world = sup.start("world", [sys.executable, "-m", "world", *common, "--endpoint", endpoint,
+                                    "--join-timeout", str(join_timeout_s)], read_events=True)
+        # wait for the router to listen before starting its clients
+        deadline = time.monotonic() + 30.0
+        listening = False
+        while not listening and time.monotonic() < deadline and not interrupted:
+            try:
+                ev = sup.events.get(timeout=0.2)
+            except queue.Empty:
+                if world.proc.poll() is not None:
+                    break
+                continue
+            listening = ev.get("event") == "listening"
+        if not listening:
+            raise RuntimeError("the world process did not start listening "
+                               f"(see {run_dir / 'logs' / 'world.err'})")
+        for v in scenario.vehicles:
+            sup.start(f"vehicle-{v.id}", [sys.executable, "-m", "vehicle", *common, "--id", str(v.id),
+                                          "--endpoint", endpoint])
+        while True:
+            if interrupted:
+                status["status"] = f"interrupted ({interrupted[0]})"
+                break
+            try:
+                ev = sup.events.get(timeout=0.2)
+            except queue.Empty:
+                ev = None
+            if ev is not None:
+                if on_event is not None:
+                    on_event(ev)
+                kind = ev.get("event")
+                if kind == "progress" and progress:
+                    progress.show(ev, scenario.world.t_max_s, len(scenario.vehicles))
+                elif kind == "death" and not quiet:
+                    if progress:
+                        progress.done()
+                    print(f"vehicle {ev.get('vehicle')} lost at t = {ev.get('t', 0):.1f} s "
+                          f"({ev.get('reason')})", file=sys.stderr)
+                elif kind == "end":
+                    world_end = ev
+            sup.poll()
+            if world.returncode is not None:
+                # drain the last events, give the vehicles time to exit on their own
+                time.sleep(0.05)
+                while not sup.events.empty():
+                    ev = sup.events.get()
+                    if ev.get("event") == "end":
+                        world_end = ev
+                if not sup.wait_all(10.0):
+                    sup.stop_all()
+                status["status"] = "completed" if world.returncode == 0 else "failed"
+                break
+    except Exception as exc:
+        status["status"] = "failed"
+        status["error"] = f"{type(exc).__name__}: {exc}"
+    finally:
+        if progress:
+            progress.done()
+        sup.stop_all()
+        for s, h in old_handlers.items():
+            signal.signal(s, h)
+    record = json.loads((run_dir / "run.json").read_text())
+    summary_path = run_dir / "summary.json"
+    summary = json.loads(summary_path.read_text()) if summary_path.exists() else {}
+    record.update(status)
+    record.update({
+        "ended": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+        "wall_s": time.monotonic() - t0,
+        "exit_codes": {name: c.returncode for name, c in sup.children.items()},
+        "stop_reason": summary.get("stop_reason"),
+        "world_exit": (world_end or {}).get("reason"),
+    })
+    (run_dir / "run.json").write_text(json.dumps(record, indent=2))
+    return record
