@@ -20,7 +20,7 @@ TELEMETRY_ALL = f"{PREFIX}/telemetry/*"
 ALIVE_ALL = f"{PREFIX}/alive/**"
 
 _ROLE = re.compile(r"^[a-z][a-z0-9_]{0,31}$")
-_VID_KEY = re.compile(r"^(?:.*/)?fleet/(estimate|truth|sensing|ack|telemetry|alive/[a-z][a-z0-9_]{0,31})/(0|[1-9][0-9]{0,3})$")
+_VID_KEY = re.compile(r"(?:.*/)?fleet/(estimate|truth|sensing|ack|telemetry|alive/[a-z][a-z0-9_]{0,31})/(0|[1-9][0-9]{0,3})")
 
 
 def _vid(vid: int) -> int:
@@ -71,7 +71,7 @@ def parse_vid(key: object) -> int | None:
             return None
     if len(key) > 512:
         return None
-    m = _VID_KEY.match(key)
+    m = _VID_KEY.fullmatch(key)
     if m is None:
         return None
     vid = int(m.group(2))

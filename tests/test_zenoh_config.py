@@ -265,3 +265,26 @@ def test_mutual_tls_exchange(tmp_path):
     with zenoh.open(build_config(params, role="router", endpoint=ep, run_id="r1")):
         with pytest.raises(zenoh.ZError):
             zenoh.open(build_config(no_cert, role="client", endpoint=ep, run_id="r1"))
+
+
+def test_key_expressions_and_parse_vid():
+    assert keys.estimate(3) == "fleet/estimate/3" and keys.ESTIMATE_ALL == "fleet/estimate/*"
+    assert keys.truth(0) == "fleet/truth/0" and keys.TRUTH_ALL == "fleet/truth/*"
+    assert keys.sensing(7) == "fleet/sensing/7" and keys.TICK == "fleet/tick"
+    assert keys.ack(1023) == "fleet/ack/1023" and keys.ACK_ALL == "fleet/ack/*"
+    assert keys.telemetry(2) == "fleet/telemetry/2" and keys.TELEMETRY_ALL == "fleet/telemetry/*"
+    assert keys.alive("vehicle", 4) == "fleet/alive/vehicle/4" and keys.ALIVE_ALL == "fleet/alive/**"
+    for f in (keys.estimate, keys.truth, keys.sensing, keys.ack, keys.telemetry):
+        assert keys.parse_vid(f(5)) == 5
+        assert keys.parse_vid("auvfleet/run1/" + f(12)) == 12   # with a namespace prefix
+        for bad in (-1, 1024, True, "3", 2.0):
+            with pytest.raises(ValueError):
+                f(bad)
+    assert keys.parse_vid(keys.alive("world", 0)) == 0
+    for garbage in ("", "fleet/tick", keys.ESTIMATE_ALL, "fleet/estimate/", "fleet/estimate/01",
+                    "fleet/estimate/1024", "fleet/estimate/99999999999999999999", "fleet/estimate/-1",
+                    "fleet/estimate/3/x", "fleet/bogus/3", "xfleet/estimate/3", None, 3, b"fleet/ack/1",
+                    "fleet/ack/1\n", "fleet/estimate/" + "9" * 10000):
+        assert keys.parse_vid(garbage) is None, garbage
+    with pytest.raises(ValueError):
+        keys.alive("Bad Role", 1)
