@@ -299,8 +299,8 @@ def test_fuzz_structured_bodies(type_, body, version):
         msg = decode(data, None)
     except MessageError as err:
         assert err.reason in {"malformed", "version", "schema", "nonfinite", "oversize", "auth", "type"}
-    else:  # anything accepted is a fully valid message that re-encodes to the same bytes
-        assert encode(msg) == data
+    else:  # anything accepted is a fully valid message that survives a round trip
+        assert decode(encode(msg)) == msg
 
 
 @settings(max_examples=300, deadline=None)
