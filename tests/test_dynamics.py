@@ -279,3 +279,12 @@ def test_kinematics_finite_near_vertical_and_saturate_batched():
     np.testing.assert_allclose(s, [[0.349, -0.349, 157.0], [0.1, 0.2, -157.0]])
     assert u[0, 0] == 1.0, "input not modified"
     np.testing.assert_allclose(P.saturate([0.5, 0.0, 10.0, -0.5, 0.1]), [0.349, 0, 10, -0.349, 0.1])
+
+
+def test_docs_parameter_table_is_current():
+    import pathlib
+
+    from config.fields import markdown_table
+
+    doc = (pathlib.Path(__file__).resolve().parents[1] / "docs" / "plant.md").read_text()
+    assert markdown_table(AUVParams) in doc, "regenerate the table in docs/plant.md"

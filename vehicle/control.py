@@ -78,7 +78,7 @@ def speed_control(u: float, udot_c: float, u_c: float, gains: ControllerGains,
     """Propeller rate n (rad/s, unsaturated) from eqs. 41-42."""
     p = plant_params
     alpha = p.rho * p.L ** 2 * gains.C_d / (2.0 * p.m - p.rho * p.L ** 3 * p.X_udot)  # eq. 42 (X_udot < 0 adds mass)
-    beta = p.k_prop ** 2  # eq. 42: beta = (u_0/n_0)^2 from the plant's own equilibrium u_0 = 0.012 n_0, not the printed n_0/u_0
+    beta = p.k_prop ** 2  # eq. 42: beta = (u0/n0)^2 from the plant equilibrium n = u/0.012 (printed n0/u0 is not)
     nn = (alpha * u * abs(u) + udot_c - gains.eta_u * math.tanh((u - u_c) / gains.phi_u)) / (alpha * beta)  # eq. 41
     return math.copysign(math.sqrt(abs(nn)), nn)
 

@@ -222,9 +222,9 @@ class AUVParams:
 
     def saturate(self, u):
         """``u`` (..., 3) or (..., 5) clipped: fins to +-delta_max, propeller to +-n_max (a new array)."""
-        out = np.array(u, dtype=float, copy=True)
-        out[..., :] = np.clip(out, -self.consts.u_lim[: out.shape[-1]], self.consts.u_lim[: out.shape[-1]])
-        return out
+        u = np.asarray(u, dtype=float)
+        lim = self.consts.u_lim[: u.shape[-1]]
+        return np.clip(u, -lim, lim)
 
     @functools.cached_property
     def mass_matrix(self) -> np.ndarray:
