@@ -1,0 +1,605 @@
+"""Run metrics: what a finished (or killed) run folder says about the mission, the estimator and the comms.
+
+``compute_metrics(run_dir)`` reads the process logs (``world.runlog.load_run``), the resolved
+``scenario.toml`` and ``run.json``/``summary.json``, and writes ``RUN_DIR/metrics.json`` (plain
+JSON: NaN and infinities become ``null``). Definitions are in ``docs/report.md``; in short:
+
+- truth: the world's ``truth`` records (one per tick) with the vehicles' ``start`` states at t = 0;
+  a dead vehicle's position is NaN after its last report;
+- arrival time of a vehicle: the first truth time from which it stays within the arrival radius of
+  the way-point up to its last truth sample (``None`` if its last sample is outside);
+- obstacle clearance: ``world.model.clearances`` of every true position logged (world ticks and the
+  vehicles' estimator samples); pairwise separation on the world ticks;
+- formation error at time t: for each vehicle i, the true distance from x_i to the nearest of the
+  four cell vertices ``x_j + f (+-1, 0), x_j + f (0, +-1)`` of its nearest peer j, over f, averaged
+  over the live vehicles that have a live peer; "final" is its mean over the last 60 s;
+- own-state estimation: RMSE of the horizontal position, heading (wrapped) and surge speed
+  estimates, and the fraction of samples whose x and y errors lie within 2 sqrt(P);
+- peer beliefs: distance between the position vehicle i believes peer j at and j's true position at
+  the same sample time, and the age of information of that belief;
+- comms: per link sender->receiver, messages considered by the receiver's channel model ("rx"
+  records), delivered/sent ratio, latency t_arrive - t_send of the delivered ones (mean, p95).
+"""
+from __future__ import annotations
+
+import json
+import math
+import tomllib
+from collections import Counter
+from dataclasses import dataclass, field
+from itertools import chain
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from world.model import clearances
+from world.runlog import RunLogs, load_run
+
+METRICS_VERSION = 1
+FORMATION_FINAL_WINDOW_S = 60.0     # "final" formation error: mean over the last 60 s (issue 7)
+SIM1_FORMATION_MAX = 0.15           # sim1 outcome: final formation error < 0.15 f (issue 7)
+REGION_CELLS = 3.0                  # "way-point region": within 3 f of the way-point (sec. 6 outcomes)
+CELL_OFFSETS = np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0]])   # sec. 3 square cell
+IX, IY, IPSI, IU = 6, 7, 11, 0      # state indices [u v w p q r x y z phi theta psi]
+
+
+# --------------------------------------------------------------------------------------------------
+# what a run folder holds
+# --------------------------------------------------------------------------------------------------
+
+@dataclass
+class RunContext:
+    """The few scenario facts the metrics need."""
+
+    name: str = "scenario"
+    seed: int | None = None
+    f: float = 30.0
+    waypoint: np.ndarray = field(default_factory=lambda: np.zeros(2))
+    arrival_radius: float = 90.0
+    collision_distance: float = 5.3
+    obstacles: list = field(default_factory=list)
+    obstacle_dicts: list = field(default_factory=list)
+    channel: dict = field(default_factory=dict)
+    t_max: float | None = None
+    warnings: list = field(default_factory=list)
+
+
+def _default_f() -> float:
+    try:
+        from vehicle.guidance.params import GuidanceParams
+        return float(GuidanceParams().f)
+    except Exception:      # pragma: no cover - the guidance package is being finished
+        return 30.0
+
+
+def load_context(run_dir: Path, logs: RunLogs) -> RunContext:
+    """Scenario facts from ``scenario.toml`` (via ``config.scenario.load_scenario``; if that fails,
+    the resolved TOML is read as plain data) and the world's ``world_start`` record."""
+    from world.obstacles import obstacle_from_dict
+    ctx = RunContext()
+    path = Path(run_dir) / "scenario.toml"
+    doc: dict = {}
+    scenario = None
+    if path.exists():
+        try:
+            from config.scenario import load_scenario
+            scenario = load_scenario(path)
+        except Exception as exc:   # keep reporting old runs when the loader changed
+            ctx.warnings.append(f"scenario.toml not loadable ({type(exc).__name__}: {exc}); read as plain TOML")
+            try:
+                doc = tomllib.loads(path.read_text())
+            except Exception as exc2:
+                ctx.warnings.append(f"scenario.toml unreadable: {exc2}")
+    else:
+        ctx.warnings.append("no scenario.toml in the run folder: defaults used")
+    if scenario is not None:
+        ctx.name, ctx.seed = scenario.run.name, scenario.seed
+        ctx.f = float(scenario.guidance.f)
+        ctx.waypoint = np.asarray(scenario.mission.waypoint, float)
+        ctx.arrival_radius = float(scenario.world.arrival_radius_m or REGION_CELLS * ctx.f)
+        ctx.collision_distance = float(scenario.world.collision_distance_m)
+        ctx.obstacles = list(scenario.obstacles)
+        ctx.obstacle_dicts = [ob.to_dict() for ob in ctx.obstacles]
+        ctx.t_max = float(scenario.world.t_max_s)
+        try:
+            from config.schema import resolve_dataclass
+            ctx.channel = resolve_dataclass(scenario.channel)
+        except Exception:
+            ctx.channel = {}
+    else:
+        run = doc.get("run", {})
+        ctx.name = str(run.get("name", ctx.name))
+        ctx.seed = run.get("seed")
+        ctx.f = float(doc.get("guidance", {}).get("f", _default_f()))
+        ctx.waypoint = np.asarray(doc.get("mission", {}).get("waypoint", (500.0, 0.0)), float)
+        w = doc.get("world", {})
+        ctx.arrival_radius = float(w.get("arrival_radius_m", 0.0) or REGION_CELLS * ctx.f)
+        ctx.collision_distance = float(w.get("collision_distance_m", 5.3))
+        ctx.t_max = w.get("t_max_s")
+        ctx.obstacle_dicts = list(doc.get("obstacles", []))
+        ctx.channel = dict(doc.get("channel", {}))
+        ctx.obstacles = [obstacle_from_dict(d) for d in ctx.obstacle_dicts]
+    ws = logs.world.first("world_start") if logs.world else None
+    if ws is not None:          # what the world actually used
+        if ws.get("waypoint") is not None:
+            ctx.waypoint = np.asarray(ws["waypoint"], float)
+        if ws.get("arrival_radius") is not None:
+            ctx.arrival_radius = float(ws["arrival_radius"])
+        if ws.get("obstacles") is not None:
+            ctx.obstacle_dicts = [{k: v for k, v in d.items() if k != "id"} for d in ws["obstacles"]]
+            ctx.obstacles = [obstacle_from_dict(d) for d in ctx.obstacle_dicts]
+    return ctx
+
+
+@dataclass
+class Truth:
+    t: np.ndarray          # (K,)
+    ids: list[int]         # column order
+    xy: np.ndarray         # (K, N, 2), NaN where the vehicle is not alive / not reported
+
+
+@dataclass
+class VehicleSeries:
+    """One vehicle's estimator-sample records stacked (fixed-shape fields only)."""
+
+    t: np.ndarray
+    x: np.ndarray          # (n, 12) true state
+    xhat: np.ndarray       # (n, 12)
+    Pdiag: np.ndarray      # (n, 12)
+    u_c: np.ndarray        # (n,) commanded speed
+    rows: list[dict]       # the raw records (ragged peer fields)
+
+
+def _arr(rows: list[dict], key: str, width: int) -> np.ndarray:
+    if not rows:
+        return np.zeros((0, width))
+    return np.asarray([r.get(key) if r.get(key) is not None else [np.nan] * width for r in rows], float)
+
+
+def vehicle_series(logs: RunLogs) -> dict[int, VehicleSeries]:
+    out = {}
+    for vid, plog in logs.vehicles.items():
+        rows = plog.by_kind.get("step", [])
+        t = np.asarray([r["t"] for r in rows], float)
+        cmd = _arr(rows, "cmd", 4)
+        out[vid] = VehicleSeries(t=t, x=_arr(rows, "x", 12), xhat=_arr(rows, "xhat", 12),
+                                 Pdiag=_arr(rows, "Pdiag", 12),
+                                 u_c=cmd[:, 1] if len(cmd) else np.zeros(0), rows=rows)
+    return out
+
+
+def truth_series(logs: RunLogs, series: dict[int, VehicleSeries]) -> Truth:
+    """The world's per-tick truth (with t = 0 from the vehicles' start records)."""
+    ws = (logs.world.first("world_start") if logs.world else None) or {}
+    ids = sorted(set(logs.vehicles) | {int(i) for i in ws.get("ids", [])})
+    col = {vid: i for i, vid in enumerate(ids)}
+    recs = logs.world.by_kind.get("truth", []) if logs.world else []
+    starts = {vid: pl.first("start") for vid, pl in logs.vehicles.items()}
+    if recs:
+        t = np.asarray([r["t"] for r in recs], float)
+        counts = [len(r["ids"]) for r in recs]
+        rid = np.fromiter(chain.from_iterable(r["ids"] for r in recs), int, sum(counts))
+        rx = np.asarray(list(chain.from_iterable(r["x"] for r in recs)), float).reshape(-1, 12)
+        rows = np.repeat(np.arange(len(recs)), counts)
+        lookup = np.full(max([*ids, *rid.tolist(), 0]) + 1, -1)
+        lookup[ids] = np.arange(len(ids))
+        cols = lookup[rid]
+        keep = cols >= 0
+        xy = np.full((len(recs), len(ids), 2), np.nan)
+        xy[rows[keep], cols[keep], :] = rx[keep][:, IX:IY + 1]
+    else:
+        # no world log: align the vehicles' own samples (same sample grid for every vehicle)
+        alls = [s.t for s in series.values() if len(s.t)]
+        t = np.unique(np.round(np.concatenate(alls), 9)) if alls else np.zeros(0)
+        xy = np.full((len(t), len(ids), 2), np.nan)
+        for vid, s in series.items():
+            if len(s.t):
+                k = np.searchsorted(t, np.round(s.t, 9))
+                xy[k, col[vid], :] = s.x[:, IX:IY + 1]
+    if starts and (len(t) == 0 or t[0] > 0.0):
+        x0 = np.full((1, len(ids), 2), np.nan)
+        for vid, st in starts.items():
+            if st is not None and st.get("x") is not None:
+                x0[0, col[vid], :] = np.asarray(st["x"], float)[IX:IY + 1]
+        t = np.concatenate([[0.0], t])
+        xy = np.concatenate([x0, xy], axis=0)
+    return Truth(t=t, ids=ids, xy=xy)
+
+
+# --------------------------------------------------------------------------------------------------
+# metric pieces (pure functions of arrays)
+# --------------------------------------------------------------------------------------------------
+
+def arrival_time(t: np.ndarray, dist: np.ndarray, radius: float) -> float | None:
+    """First time from which ``dist <= radius`` holds up to the last finite sample, or None."""
+    ok = np.isfinite(dist)
+    if not ok.any():
+        return None
+    t, d = t[ok], dist[ok]
+    inside = d <= radius
+    if not inside[-1]:
+        return None
+    out = np.flatnonzero(~inside)
+    return float(t[0] if out.size == 0 else t[out[-1] + 1])
+
+
+def formation_errors(xy: np.ndarray, f: float) -> np.ndarray:
+    """``(K, N)`` true lattice error of each vehicle over f (NaN when it or all its peers are absent).
+
+    For vehicle i: j = its nearest live peer; error = min over the four vertices
+    ``x_j + f (+-1, 0), x_j + f (0, +-1)`` of ``|x_i - vertex|`` (sec. 3 cell), divided by f.
+    """
+    K, N, _ = xy.shape
+    if N < 2:
+        return np.full((K, N), np.nan)
+    d = np.linalg.norm(xy[:, :, None, :] - xy[:, None, :, :], axis=-1)       # (K, N, N)
+    d = np.where(np.isfinite(d), d, np.inf)
+    d[:, np.arange(N), np.arange(N)] = np.inf
+    j = np.argmin(d, axis=2)                                                   # (K, N)
+    has_peer = np.isfinite(np.take_along_axis(d, j[..., None], axis=2)[..., 0])
+    pj = np.take_along_axis(xy, j[..., None], axis=1)                         # (K, N, 2)
+    verts = pj[:, :, None, :] + f * CELL_OFFSETS                               # (K, N, 4, 2)
+    e = np.linalg.norm(xy[:, :, None, :] - verts, axis=-1).min(axis=2) / f
+    return np.where(has_peer & np.all(np.isfinite(xy), axis=-1), e, np.nan)
+
+
+def _nanmean(a) -> float | None:
+    a = np.asarray(a, float)
+    a = a[np.isfinite(a)]
+    return float(a.mean()) if a.size else None
+
+
+def _nanmax(a) -> float | None:
+    a = np.asarray(a, float)
+    a = a[np.isfinite(a)]
+    return float(a.max()) if a.size else None
+
+
+def _nanmin(a) -> float | None:
+    a = np.asarray(a, float)
+    a = a[~np.isnan(a)]
+    return float(a.min()) if a.size else None
+
+
+def _p95(a) -> float | None:
+    a = np.asarray(a, float)
+    a = a[np.isfinite(a)]
+    return float(np.percentile(a, 95)) if a.size else None
+
+
+def _rms(a) -> float | None:
+    a = np.asarray(a, float)
+    a = a[np.isfinite(a)]
+    return float(np.sqrt(np.mean(a ** 2))) if a.size else None
+
+
+def wrap(a):
+    return (np.asarray(a, float) + np.pi) % (2 * np.pi) - np.pi
+
+
+def contact_events(t: np.ndarray, ids: list[int], xy: np.ndarray, obstacles,
+                   collision_distance: float) -> list[dict]:
+    """Collisions recomputed from the truth, counted like the world's tracker: the first time each
+    (vehicle, obstacle) pair has clearance <= 0 and each vehicle pair is closer than
+    ``collision_distance``."""
+    K, N, _ = xy.shape
+    events: list[dict] = []
+    if K == 0 or N == 0:
+        return events
+    flat = xy.reshape(-1, 2)
+    good = np.all(np.isfinite(flat), axis=1)
+    if obstacles:
+        c = np.full((flat.shape[0], len(obstacles)), np.inf)
+        if good.any():
+            c[good] = clearances(obstacles, flat[good])
+        hit = (c <= 0.0).reshape(K, N, len(obstacles))
+        for a, b in zip(*np.nonzero(hit.any(axis=0))):
+            k = int(np.argmax(hit[:, a, b]))
+            events.append({"t": float(t[k]), "kind": "obstacle", "vehicle": ids[a], "obstacle": int(b)})
+    if N > 1:
+        s = np.linalg.norm(xy[:, :, None, :] - xy[:, None, :, :], axis=-1)
+        close = np.triu(np.ones((N, N), bool), 1)[None] & (s < collision_distance)
+        for a, b in zip(*np.nonzero(close.any(axis=0))):
+            k = int(np.argmax(close[:, a, b]))
+            events.append({"t": float(t[k]), "kind": "vehicle", "vehicle": ids[a], "other": ids[b]})
+    events.sort(key=lambda e: (e["t"], e["kind"], e["vehicle"]))
+    return events
+
+
+def link_stats(rx_rows: list[dict]) -> dict:
+    """Delivered/sent and latency of a list of ``rx`` records."""
+    n = len(rx_rows)
+    delivered = np.asarray([bool(r.get("delivered")) for r in rx_rows], bool)
+    lat = np.asarray([r["t_arrive"] - r["t_send"] for r in rx_rows], float)[delivered] if n else np.zeros(0)
+    reasons = Counter(str(r.get("reason")) for r in rx_rows)
+    return {"sent": n, "delivered": int(delivered.sum()),
+            "delivered_ratio": (float(delivered.sum()) / n) if n else None,
+            "latency_mean_s": _nanmean(lat), "latency_p95_s": _p95(lat), "latency_max_s": _nanmax(lat),
+            "reasons": dict(sorted(reasons.items()))}
+
+
+@dataclass
+class PeerSamples:
+    """Flattened peer-belief samples of one observer: one row per (sample, believed peer)."""
+
+    t: np.ndarray
+    peer: np.ndarray
+    err: np.ndarray        # |believed - true| (m)
+    age: np.ndarray        # age of information (s)
+    sigma: np.ndarray      # sqrt(trace of the believed position covariance) (m)
+
+
+def peer_samples(obs: VehicleSeries, series: dict[int, VehicleSeries], truth: Truth) -> PeerSamples:
+    rows = obs.rows
+    counts = np.asarray([len(r.get("peers") or ()) for r in rows], int)
+    total = int(counts.sum())
+    if total == 0:
+        z = np.zeros(0)
+        return PeerSamples(z, z.astype(int), z, z, z)
+    t = np.repeat(obs.t, counts)
+    peer = np.fromiter(chain.from_iterable(r.get("peers") or () for r in rows), int, total)
+    pos = np.asarray(list(chain.from_iterable(r.get("peer_pos") or () for r in rows)), float)
+    pos = pos.reshape(total, -1)[:, :2]
+    age = np.asarray(list(chain.from_iterable(r.get("peer_age") or [np.nan] * c
+                                              for r, c in zip(rows, counts))), float)
+    var = np.asarray(list(chain.from_iterable(r.get("peer_var") or [np.nan] * c
+                                              for r, c in zip(rows, counts))), float)
+    true = np.full((total, 2), np.nan)
+    for j in np.unique(peer):
+        m = peer == j
+        s = series.get(int(j))
+        if s is not None and len(s.t) > 1:
+            tt, xy = s.t, s.x[:, IX:IY + 1]
+        elif int(j) in truth.ids:
+            c = truth.ids.index(int(j))
+            ok = np.all(np.isfinite(truth.xy[:, c]), axis=1)
+            tt, xy = truth.t[ok], truth.xy[ok, c]
+        else:
+            continue
+        if len(tt) == 0:
+            continue
+        inside = (t[m] >= tt[0] - 1e-9) & (t[m] <= tt[-1] + 1e-9)
+        est = np.stack([np.interp(t[m], tt, xy[:, 0]), np.interp(t[m], tt, xy[:, 1])], axis=1)
+        est[~inside] = np.nan
+        true[m] = est
+    err = np.linalg.norm(pos - true, axis=1)
+    return PeerSamples(t=t, peer=peer, err=err, age=age, sigma=np.sqrt(np.maximum(var, 0.0)))
+
+
+def _peer_summary(err, age, sigma) -> dict:
+    ok = np.isfinite(err) & np.isfinite(sigma)
+    return {"samples": int(np.isfinite(err).sum()),
+            "error_mean_m": _nanmean(err), "error_rms_m": _rms(err), "error_p95_m": _p95(err),
+            "error_max_m": _nanmax(err), "aoi_mean_s": _nanmean(age), "aoi_max_s": _nanmax(age),
+            "in_2sigma_frac": float(np.mean(err[ok] <= 2 * sigma[ok])) if ok.any() else None}
+
+
+# --------------------------------------------------------------------------------------------------
+# the whole analysis
+# --------------------------------------------------------------------------------------------------
+
+@dataclass
+class Analysis:
+    """Everything loaded and derived from one run folder (the report plots from it)."""
+
+    run_dir: Path
+    ctx: RunContext
+    logs: RunLogs
+    series: dict[int, VehicleSeries]
+    truth: Truth
+    formation: np.ndarray            # (K, N) per-vehicle formation error over f
+    peers: dict[int, PeerSamples]
+    metrics: dict
+
+
+def _read_json(path: Path) -> dict:
+    try:
+        return json.loads(path.read_text())
+    except (OSError, ValueError):
+        return {}
+
+
+def analyze(run_dir: Path) -> Analysis:
+    run_dir = Path(run_dir)
+    logs = load_run(run_dir)
+    ctx = load_context(run_dir, logs)
+    series = vehicle_series(logs)
+    truth = truth_series(logs, series)
+    record = _read_json(run_dir / "run.json")
+    summary = _read_json(run_dir / "summary.json")
+    world_end = (logs.world.last("world_end") if logs.world else None) or {}
+    summary = {**world_end, **summary} if summary else dict(world_end)
+    warnings = list(ctx.warnings)
+    for name, pl in [("world", logs.world), *[(f"vehicle-{v}", p) for v, p in logs.vehicles.items()]]:
+        if pl is not None and pl.unread_bytes:
+            warnings.append(f"{name} log: {pl.unread_bytes} bytes at the tail unreadable (truncated)")
+    if logs.world is None:
+        warnings.append("no world log")
+
+    ids, t, xy = truth.ids, truth.t, truth.xy
+    deaths = {int(r["vehicle"]): r for r in (logs.world.by_kind.get("death", []) if logs.world else [])}
+    f = ctx.f
+
+    # -- mission ---------------------------------------------------------------------------------
+    dist = np.linalg.norm(xy - ctx.waypoint[None, None, :], axis=-1)           # (K, N)
+    fe = formation_errors(xy, f)
+    fe_mean = np.array([_nanmean(r) if np.isfinite(r).any() else np.nan for r in fe]) if len(t) else np.zeros(0)
+    t_end = float(t[-1]) if len(t) else 0.0
+    final_win = t >= t_end - FORMATION_FINAL_WINDOW_S - 1e-9
+    vehicles: dict[str, dict] = {}
+    for c, vid in enumerate(ids):
+        ok = np.isfinite(dist[:, c])
+        s = series.get(vid)
+        pts = [xy[ok, c]]
+        if s is not None and len(s.t):
+            pts.append(s.x[:, IX:IY + 1])
+        allpts = np.concatenate(pts, axis=0)
+        allpts = allpts[np.all(np.isfinite(allpts), axis=1)]
+        clear = None
+        if ctx.obstacles and len(allpts):
+            clear = float(clearances(ctx.obstacles, allpts).min())
+        vehicles[str(vid)] = {
+            "alive_at_end": vid not in deaths and bool(ok.any()),
+            "death": ({k: deaths[vid].get(k) for k in ("t", "reason")} if vid in deaths else None),
+            "arrival_time_s": arrival_time(t, dist[:, c], ctx.arrival_radius),
+            "final_dist_m": float(dist[ok, c][-1]) if ok.any() else None,
+            "min_dist_m": _nanmin(dist[:, c]),
+            "min_clearance_m": clear,
+            "formation_error_final": _nanmean(fe[final_win, c]) if len(t) else None,
+        }
+    clear_all = [v["min_clearance_m"] for v in vehicles.values() if v["min_clearance_m"] is not None]
+    min_clearance = min(clear_all) if clear_all else None
+    sep = None
+    if len(ids) > 1 and len(t):
+        s = np.linalg.norm(xy[:, :, None, :] - xy[:, None, :, :], axis=-1)
+        s[:, np.arange(len(ids)), np.arange(len(ids))] = np.nan
+        sep = _nanmin(s)
+    recomputed = contact_events(t, ids, xy, ctx.obstacles, ctx.collision_distance)
+    world_coll = list(summary.get("collisions") or [])
+    arrivals = [v["arrival_time_s"] for v in vehicles.values()]
+    all_arrived = bool(arrivals) and all(a is not None for a in arrivals)
+    fe_final = _nanmean(fe_mean[final_win]) if len(t) else None
+
+    # -- estimation ------------------------------------------------------------------------------
+    est_all = {"pos": [], "psi": [], "u": [], "in2": []}
+    for vid in ids:
+        s = series.get(vid)
+        v = vehicles[str(vid)]
+        if s is None or not len(s.t):
+            v.update(pos_rmse_m=None, heading_rmse_deg=None, speed_rmse_mps=None, pos_in_2sigma_frac=None)
+            continue
+        e_pos = np.linalg.norm(s.xhat[:, IX:IY + 1] - s.x[:, IX:IY + 1], axis=1)
+        e_psi = np.degrees(wrap(s.xhat[:, IPSI] - s.x[:, IPSI]))
+        e_u = s.xhat[:, IU] - s.x[:, IU]
+        sig = np.sqrt(np.maximum(s.Pdiag[:, IX:IY + 1], 0.0))
+        in2 = (np.abs(s.xhat[:, IX:IY + 1] - s.x[:, IX:IY + 1]) <= 2 * sig).ravel()
+        v.update(pos_rmse_m=_rms(e_pos), heading_rmse_deg=_rms(e_psi), speed_rmse_mps=_rms(e_u),
+                 pos_in_2sigma_frac=float(in2.mean()) if in2.size else None)
+        for k, a in zip(("pos", "psi", "u", "in2"), (e_pos, e_psi, e_u, in2.astype(float))):
+            est_all[k].append(a)
+    cat = {k: (np.concatenate(a) if a else np.zeros(0)) for k, a in est_all.items()}
+    estimation = {"pos_rmse_m": _rms(cat["pos"]), "heading_rmse_deg": _rms(cat["psi"]),
+                  "speed_rmse_mps": _rms(cat["u"]), "pos_in_2sigma_frac": _nanmean(cat["in2"])}
+
+    # -- peer beliefs ----------------------------------------------------------------------------
+    peers = {vid: peer_samples(s, series, truth) for vid, s in series.items()}
+    plinks = {}
+    for vid, ps in sorted(peers.items()):
+        for j in np.unique(ps.peer):
+            m = ps.peer == j
+            plinks[f"{int(j)}->{vid}"] = _peer_summary(ps.err[m], ps.age[m], ps.sigma[m])
+    cat_p = [np.concatenate([getattr(ps, k) for ps in peers.values()]) if peers else np.zeros(0)
+             for k in ("err", "age", "sigma")]
+    peer_overall = _peer_summary(*cat_p)
+
+    # -- comms -----------------------------------------------------------------------------------
+    links, all_rx = {}, []
+    for vid, pl in sorted(logs.vehicles.items()):
+        rx = pl.by_kind.get("rx", [])
+        all_rx.extend(rx)
+        by_sender: dict[int, list] = {}
+        for r in rx:
+            by_sender.setdefault(int(r["sender"]), []).append(r)
+        for snd, rows in sorted(by_sender.items()):
+            links[f"{snd}->{vid}"] = link_stats(rows)
+    comms = {"overall": link_stats(all_rx), "links": links,
+             "tx": {str(v): len(pl.by_kind.get("tx", [])) for v, pl in sorted(logs.vehicles.items())}}
+
+    # -- outcome ---------------------------------------------------------------------------------
+    region = REGION_CELLS * f
+    alive_all = bool(vehicles) and all(v["alive_at_end"] for v in vehicles.values())
+    no_collision = not world_coll and not recomputed
+    end_in = alive_all and all(v["final_dist_m"] is not None and v["final_dist_m"] <= region
+                               for v in vehicles.values())
+    reached = bool(vehicles) and all(v["min_dist_m"] is not None and v["min_dist_m"] <= region
+                                     for v in vehicles.values())
+    sim1 = {"all_end_within_3f": end_in,
+            "formation_final_below_0.15": fe_final is not None and fe_final < SIM1_FORMATION_MAX,
+            "no_collision": no_collision,
+            "clearance_positive": min_clearance is None or min_clearance > 0.0}
+    sim2 = {"all_reached_within_3f": reached, "no_collision": no_collision}
+    criteria = "sim2" if ctx.name.lower().startswith("sim2") else "sim1"
+    ok1, ok2 = all(sim1.values()), all(sim2.values())
+    success = ok1 if criteria == "sim1" else ok2
+
+    status = record.get("status") or ("completed" if world_end else "incomplete")
+    lat = comms["overall"]
+    scalars = {
+        "success": success, "success_sim1": ok1, "success_sim2": ok2,
+        "n_vehicles": len(ids), "n_alive_end": sum(v["alive_at_end"] for v in vehicles.values()),
+        "t_end_s": t_end,
+        "all_arrived": all_arrived,
+        "arrival_time_max_s": max(arrivals) if all_arrived else None,
+        "arrival_time_mean_s": _nanmean([a for a in arrivals if a is not None]),
+        "final_dist_max_m": _nanmax([v["final_dist_m"] for v in vehicles.values()
+                                     if v["final_dist_m"] is not None]),
+        "min_clearance_m": min_clearance, "min_separation_m": sep,
+        "collisions": len(recomputed), "collisions_world": len(world_coll),
+        "formation_error_final": fe_final, "formation_error_mean": _nanmean(fe_mean),
+        **estimation,
+        "peer_error_mean_m": peer_overall["error_mean_m"], "peer_error_p95_m": peer_overall["error_p95_m"],
+        "peer_error_max_m": peer_overall["error_max_m"], "peer_in_2sigma_frac": peer_overall["in_2sigma_frac"],
+        "aoi_mean_s": peer_overall["aoi_mean_s"], "aoi_max_s": peer_overall["aoi_max_s"],
+        "delivered_ratio": lat["delivered_ratio"], "latency_mean_s": lat["latency_mean_s"],
+        "latency_p95_s": lat["latency_p95_s"], "messages_sent": lat["sent"],
+        "messages_delivered": lat["delivered"],
+        "wall_s": record.get("wall_s"),
+    }
+    metrics = {
+        "version": METRICS_VERSION,
+        "status": status,
+        "run": {"name": ctx.name, "seed": ctx.seed, "mode": record.get("mode"),
+                "stop_reason": summary.get("stop_reason") or record.get("stop_reason"),
+                "t_end_s": t_end, "wall_s": record.get("wall_s"), "error": record.get("error"),
+                "f_m": f, "waypoint": ctx.waypoint.tolist(), "arrival_radius_m": ctx.arrival_radius,
+                "channel": ctx.channel},
+        "scalars": scalars,
+        "success": {"criteria": criteria, "success": success, "sim1": sim1, "sim2": sim2},
+        "vehicles": vehicles,
+        "collisions": {"world": world_coll, "recomputed": recomputed,
+                       "world_min_clearance_m": summary.get("min_clearance"),
+                       "world_min_separation_m": summary.get("min_separation")},
+        "formation": {"f_m": f, "final": fe_final, "final_window_s": FORMATION_FINAL_WINDOW_S,
+                      "series": {"t": t.tolist(), "mean": fe_mean.tolist()}},
+        "estimation": estimation,
+        "peers": {"overall": peer_overall, "links": plinks},
+        "comms": comms,
+        "warnings": warnings,
+    }
+    return Analysis(run_dir=run_dir, ctx=ctx, logs=logs, series=series, truth=truth, formation=fe,
+                    peers=peers, metrics=metrics)
+
+
+def plain(obj: Any) -> Any:
+    """JSON-safe copy: numpy scalars/arrays to Python, NaN and infinities to None."""
+    if isinstance(obj, dict):
+        return {str(k): plain(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [plain(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return plain(obj.tolist())
+    if isinstance(obj, (bool, np.bool_)):
+        return bool(obj)
+    if isinstance(obj, (int, np.integer)):
+        return int(obj)
+    if isinstance(obj, (float, np.floating)):
+        v = float(obj)
+        return v if math.isfinite(v) else None
+    return obj
+
+
+def write_metrics(run_dir: Path, metrics: dict) -> Path:
+    path = Path(run_dir) / "metrics.json"
+    tmp = path.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(plain(metrics), indent=1, allow_nan=False))
+    tmp.replace(path)
+    return path
+
+
+def compute_metrics(run_dir: Path) -> dict:
+    """Metrics of the run in ``run_dir``; also written to ``RUN_DIR/metrics.json``. Returns the
+    JSON-safe dict (as written)."""
+    m = plain(analyze(run_dir).metrics)
+    write_metrics(run_dir, m)
+    return m
