@@ -1,0 +1,61 @@
+"""Angle-aware helpers for the scaled unscented transform, in filterpy's calling convention.
+
+``residual(a, b)`` and ``mean(sigmas, Wm)`` are what filterpy's ``MerweScaledSigmaPoints(subtract=...)``
+and ``unscented_transform(mean_fn=..., residual_fn=...)`` expect; :func:`unscented_transform` is the
+same math as ``filterpy.kalman.unscented_transform`` with the residuals taken for all sigma points at
+once (filterpy loops over them in Python when a residual function is given).
+"""
+from __future__ import annotations
+
+from typing import Callable, Sequence
+
+import numpy as np
+
+
+def wrap_angle(a: np.ndarray) -> np.ndarray:
+    """Angles wrapped to (-pi, pi]."""
+    return np.pi - np.mod(np.pi - np.asarray(a, dtype=float), 2.0 * np.pi)
+
+
+class AngleAware:
+    """Residual and mean functions for vectors whose entries ``angles`` are angles (rad)."""
+
+    def __init__(self, angles: Sequence[int]) -> None:
+        self.angles = np.asarray(tuple(angles), dtype=int)
+
+    def residual(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """``a - b`` with the angle entries wrapped; broadcasts over leading axes."""
+        d = np.subtract(a, b, dtype=float)
+        d[..., self.angles] = wrap_angle(d[..., self.angles])
+        return d
+
+    def add(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """``a + b`` with the angle entries wrapped."""
+        s = np.add(a, b, dtype=float)
+        s[..., self.angles] = wrap_angle(s[..., self.angles])
+        return s
+
+    def mean(self, sigmas: np.ndarray, Wm: np.ndarray) -> np.ndarray:
+        """Weighted mean; angle entries by the circular mean ``atan2(sum w sin, sum w cos)``."""
+        x = Wm @ sigmas
+        a = sigmas[:, self.angles]
+        x[self.angles] = np.arctan2(Wm @ np.sin(a), Wm @ np.cos(a))
+        return x
+
+
+def unscented_transform(sigmas: np.ndarray, Wm: np.ndarray, Wc: np.ndarray,
+                        noise_cov: np.ndarray | None = None,
+                        mean_fn: Callable | None = None,
+                        residual_fn: Callable | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Mean and covariance of ``sigmas`` (2n+1, n), filterpy's signature, vectorized residuals."""
+    x = Wm @ sigmas if mean_fn is None else mean_fn(sigmas, Wm)
+    d = sigmas - x[None, :] if residual_fn is None else residual_fn(sigmas, x[None, :])
+    P = (d.T * Wc) @ d
+    if noise_cov is not None:
+        P = P + noise_cov
+    return x, P
+
+
+def cross_covariance(dx: np.ndarray, dz: np.ndarray, Wc: np.ndarray) -> np.ndarray:
+    """``sum_i Wc_i dx_i dz_i^T`` for residual stacks dx (2n+1, n), dz (2n+1, m)."""
+    return (dx.T * Wc) @ dz
