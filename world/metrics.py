@@ -458,7 +458,8 @@ def analyze(run_dir: Path) -> Analysis:
     recomputed = contact_events(t, ids, xy, ctx.obstacles, ctx.collision_distance)
     world_coll = list(summary.get("collisions") or [])
     arrivals = [v["arrival_time_s"] for v in vehicles.values()]
-    all_arrived = bool(arrivals) and all(a is not None for a in arrivals)
+    all_arrived = bool(arrivals) and all(v["arrival_time_s"] is not None and v["alive_at_end"]
+                                         for v in vehicles.values())
     fe_final = _nanmean(fe_mean[final_win]) if len(t) else None
 
     # -- estimation ------------------------------------------------------------------------------
