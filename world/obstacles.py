@@ -1,0 +1,426 @@
+"""Obstacle primitives of sec. 5.1: circle, rectangle, ellipse.
+
+Every obstacle gives, for points ``x`` of the guidance plane, the signed distance ``d`` to its
+boundary (negative inside) and the unit outward normal ``n`` (the gradient of ``d``; it still points
+out when the point is inside). These feed the potentials of sec. 2.3 (``P_i = p_i(d_i(x))``).
+
+Decisions on the chapter's errata:
+- Rectangles (eqs. 48-49): ``half_length`` (a) and ``half_breadth`` (b) are half-extents along the
+  rectangle's own x and y axes; the box is rotated by ``heading`` (rad, from global x towards y).
+- Ellipses (eqs. 50-62): closest point by Eberly's robust bisection on the 1-D root of eq. 55 (in
+  the first quadrant of the ellipse's own frame, by symmetry); the normal is the normalized
+  gradient of eq. 50 at the closest point (eq. 60), not the radial direction of eqs. 61-62.
+
+All kernels broadcast over leading dimensions, so one obstacle can be evaluated at many points and
+many obstacles (packed with :func:`pack_obstacles`) at one or many points.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Iterable, Mapping, Sequence, Union
+
+import numpy as np
+
+# Bisection steps of the ellipse root: each halves the bracket; brackets reach ~1e4 (thin ellipse,
+# far point), and 2^-96 * 1e4 is below double rounding of the root. 50 already pass the tests.
+_ELLIPSE_BISECTIONS = 96
+
+
+def _rotate_to_local(points: np.ndarray, center: np.ndarray, heading: np.ndarray) -> np.ndarray:
+    """Global points -> obstacle frame (T_i of sec. 5.1): translate, then rotate by -heading."""
+    dx = points[..., 0] - center[..., 0]
+    dy = points[..., 1] - center[..., 1]
+    c, s = np.cos(heading), np.sin(heading)
+    return np.stack((c * dx + s * dy, -s * dx + c * dy), axis=-1)
+
+
+def _rotate_to_global(vectors: np.ndarray, heading: np.ndarray) -> np.ndarray:
+    """Obstacle-frame vectors -> global frame (T_i^-1 without translation)."""
+    c, s = np.cos(heading), np.sin(heading)
+    vx, vy = vectors[..., 0], vectors[..., 1]
+    return np.stack((c * vx - s * vy, s * vx + c * vy), axis=-1)
+
+
+def _sign_nonzero(x: np.ndarray) -> np.ndarray:
+    """sign() that maps 0 to +1 (a point on a symmetry axis takes the positive side)."""
+    return np.where(x < 0.0, -1.0, 1.0)
+
+
+def circle_distance_normal(points, center, radius):
+    """Signed distance and outward normal of circles (eqs. 46-47); broadcasting.
+
+    At the exact centre the normal is undefined; (1, 0) is returned there.
+    """
+    points = np.asarray(points, dtype=float)
+    center = np.asarray(center, dtype=float)
+    radius = np.asarray(radius, dtype=float)
+    delta = points - center
+    rho = np.hypot(delta[..., 0], delta[..., 1])
+    d = rho - radius  # eq. 46 (signed: negative inside)
+    safe = rho > 0.0
+    rho_safe = np.where(safe, rho, 1.0)
+    nx = np.where(safe, delta[..., 0] / rho_safe, 1.0)  # eq. 47
+    ny = np.where(safe, delta[..., 1] / rho_safe, 0.0)
+    return d, np.stack((nx, ny), axis=-1)
+
+
+def rectangle_distance_normal(points, center, half_length, half_breadth, heading):
+    """Signed distance and outward normal of rotated rectangles (eqs. 48-49, one convention).
+
+    Outside: Euclidean distance to the box, normal from the closest boundary point (a face normal,
+    or the corner direction). Inside: minus the distance to the nearest face, normal of that face.
+    """
+    points = np.asarray(points, dtype=float)
+    center = np.asarray(center, dtype=float)
+    heading = np.asarray(heading, dtype=float)
+    half = np.stack(np.broadcast_arrays(np.asarray(half_length, float), np.asarray(half_breadth, float)),
+                    axis=-1)
+    p = _rotate_to_local(points, center, heading)
+    sgn = _sign_nonzero(p)
+    q = np.abs(p) - half  # per-axis excess over the half extents
+    q_out = np.maximum(q, 0.0)
+    d_out = np.hypot(q_out[..., 0], q_out[..., 1])
+    outside = d_out > 0.0
+    q_max = np.maximum(q[..., 0], q[..., 1])
+    d = np.where(outside, d_out, q_max)
+    # outside: n = sign(p) * q_out / |q_out| ; inside or on the boundary: the face of largest q
+    d_out_safe = np.where(outside, d_out, 1.0)
+    face_x = q[..., 0] >= q[..., 1]
+    n_in = np.stack((np.where(face_x, 1.0, 0.0), np.where(face_x, 0.0, 1.0)), axis=-1)
+    n_loc = np.where(outside[..., None], q_out / d_out_safe[..., None], n_in) * sgn
+    return d, _rotate_to_global(n_loc, heading)
+
+
+def _ellipse_root(r0: np.ndarray, z0: np.ndarray, z1: np.ndarray, g: np.ndarray) -> np.ndarray:
+    """Eberly's root s of F(s) = (r0 z0/(s+r0))^2 + (z1/(s+1))^2 - 1 (eq. 55 rescaled), bisection.
+
+    ``z = y / e`` with ``y`` in the first quadrant, ``r0 = (e0/e1)^2 >= 1``, ``z1 > 0``; F is
+    strictly decreasing on s > -1, the root lies in [z1 - 1, |(r0 z0, z1)| - 1] (outside) or
+    [z1 - 1, 0] (inside).
+    """
+    n0 = r0 * z0
+    s0 = z1 - 1.0
+    s1 = np.where(g < 0.0, 0.0, np.hypot(n0, z1) - 1.0)
+    for _ in range(_ELLIPSE_BISECTIONS):
+        s = 0.5 * (s0 + s1)
+        ratio0 = n0 / (s + r0)
+        ratio1 = z1 / (s + 1.0)
+        gs = ratio0 * ratio0 + ratio1 * ratio1 - 1.0
+        pos = gs > 0.0
+        s0 = np.where(pos, s, s0)
+        s1 = np.where(pos, s1, s)
+    return 0.5 * (s0 + s1)
+
+
+def ellipse_closest_point(points_local, semi_major, semi_minor):
+    """Closest boundary point of axis-aligned ellipses (x/a)^2 + (y/b)^2 = 1 (eq. 50), a >= b.
+
+    Eberly, "Distance from a point to an ellipse, an ellipsoid, or a hyperellipsoid" (2013): work in
+    the first quadrant, bisect on the 1-D root (robust near the axes and at the centre), handle the
+    axis cases in closed form. Returns (closest point (..., 2) with the input's signs, distance >= 0).
+    """
+    p = np.asarray(points_local, dtype=float)
+    e0 = np.asarray(semi_major, dtype=float)
+    e1 = np.asarray(semi_minor, dtype=float)
+    y0 = np.abs(p[..., 0])
+    y1 = np.abs(p[..., 1])
+    e0, e1, y0, y1 = np.broadcast_arrays(e0, e1, y0, y1)
+
+    # general case y0 > 0, y1 > 0
+    z0 = y0 / e0
+    z1 = y1 / e1
+    g = z0 * z0 + z1 * z1 - 1.0
+    r0 = (e0 / e1) ** 2
+    general = (y0 > 0.0) & (y1 > 0.0)
+    z1_safe = np.where(general, z1, 1.0)
+    s = _ellipse_root(r0, z0, z1_safe, g)
+    x0_gen = r0 * y0 / (s + r0)  # eq. 54 with t = s e1^2
+    x1_gen = y1 / (s + 1.0)
+    on_boundary = general & (g == 0.0)
+    x0_gen = np.where(on_boundary, y0, x0_gen)
+    x1_gen = np.where(on_boundary, y1, x1_gen)
+
+    # y0 == 0 (on the minor axis): closest point is the co-vertex (0, e1)
+    # y1 == 0 (on the major axis): interior medial segment or the vertex (e0, 0)
+    numer0 = e0 * y0
+    denom0 = e0 * e0 - e1 * e1
+    medial = numer0 < denom0
+    xde0 = np.where(medial, numer0 / np.where(denom0 > 0.0, denom0, 1.0), 1.0)
+    x0_ax = np.where(medial, e0 * xde0, e0)
+    x1_ax = np.where(medial, e1 * np.sqrt(np.maximum(1.0 - xde0 * xde0, 0.0)), 0.0)
+
+    x0 = np.where(general, x0_gen, np.where(y1 > 0.0, 0.0, x0_ax))
+    x1 = np.where(general, x1_gen, np.where(y1 > 0.0, e1, x1_ax))
+    dist = np.hypot(x0 - y0, x1 - y1)
+    closest = np.stack((x0 * _sign_nonzero(p[..., 0]), x1 * _sign_nonzero(p[..., 1])), axis=-1)
+    return closest, dist
+
+
+def ellipse_distance_normal(points, center, semi_major, semi_minor, heading):
+    """Signed distance and outward normal of rotated ellipses (eqs. 50-60, robust closest point).
+
+    The normal is the normalized gradient (x_e/a^2, y_e/b^2) at the closest point x_e (eq. 60).
+    """
+    points = np.asarray(points, dtype=float)
+    heading = np.asarray(heading, dtype=float)
+    a = np.asarray(semi_major, dtype=float)
+    b = np.asarray(semi_minor, dtype=float)
+    p = _rotate_to_local(points, np.asarray(center, dtype=float), heading)
+    closest, dist = ellipse_closest_point(p, a, b)
+    inside = (p[..., 0] / a) ** 2 + (p[..., 1] / b) ** 2 < 1.0
+    d = np.where(inside, -dist, dist)
+    grad = np.stack((closest[..., 0] / (a * a), closest[..., 1] / (b * b)), axis=-1)  # eq. 60
+    n_loc = grad / np.linalg.norm(grad, axis=-1, keepdims=True)
+    return d, _rotate_to_global(n_loc, heading)
+
+
+def _as_point(value: Any, name: str) -> tuple[float, float]:
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{name} must be two finite numbers, got {value!r}") from exc
+    if arr.shape != (2,) or not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must be two finite numbers, got {value!r}")
+    return (float(arr[0]), float(arr[1]))
+
+
+def _as_positive(value: Any, name: str) -> float:
+    if isinstance(value, bool):
+        raise ValueError(f"{name} must be a positive finite number, got {value!r}")
+    try:
+        x = float(value)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{name} must be a positive finite number, got {value!r}") from exc
+    if not (math.isfinite(x) and x > 0.0):
+        raise ValueError(f"{name} must be a positive finite number, got {value!r}")
+    return x
+
+
+def _as_angle(value: Any, name: str) -> float:
+    if isinstance(value, bool):
+        raise ValueError(f"{name} must be a finite number (rad), got {value!r}")
+    try:
+        x = float(value)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{name} must be a finite number (rad), got {value!r}") from exc
+    if not math.isfinite(x):
+        raise ValueError(f"{name} must be a finite number (rad), got {value!r}")
+    return x
+
+
+def _dn_public(kernel_out, points: np.ndarray):
+    d, n = kernel_out
+    if points.ndim == 1:
+        return float(d), n.reshape(2)
+    return d, n
+
+
+def _check_points(points) -> np.ndarray:
+    arr = np.asarray(points, dtype=float)
+    if arr.shape[-1:] != (2,) or arr.ndim not in (1, 2):
+        raise ValueError(f"points must have shape (2,) or (N, 2), got {arr.shape}")
+    return arr
+
+
+@dataclass(frozen=True)
+class Circle:
+    """Circle of sec. 5.1.1: ``center`` (m, global x y) and ``radius`` (m)."""
+
+    center: tuple[float, float]
+    radius: float
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "center", _as_point(self.center, "circle center"))
+        object.__setattr__(self, "radius", _as_positive(self.radius, "circle radius"))
+
+    @property
+    def bounding_radius(self) -> float:
+        """Radius of the smallest centre-based disc containing the obstacle (m)."""
+        return self.radius
+
+    def distance_normal(self, points):
+        """(d, n): signed distance (N,) and unit outward normal (N, 2); (2,) in -> (float, (2,))."""
+        pts = _check_points(points)
+        return _dn_public(circle_distance_normal(pts, np.array(self.center), self.radius), pts)
+
+    def to_dict(self) -> dict:
+        return {"kind": "circle", "center": [self.center[0], self.center[1]], "radius": self.radius}
+
+
+@dataclass(frozen=True)
+class Rectangle:
+    """Rectangle of sec. 5.1.2: half-extents along its own axes, rotated by ``heading`` (rad)."""
+
+    center: tuple[float, float]
+    half_length: float
+    half_breadth: float
+    heading: float = 0.0
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "center", _as_point(self.center, "rectangle center"))
+        object.__setattr__(self, "half_length", _as_positive(self.half_length, "rectangle half_length"))
+        object.__setattr__(self, "half_breadth", _as_positive(self.half_breadth, "rectangle half_breadth"))
+        object.__setattr__(self, "heading", _as_angle(self.heading, "rectangle heading"))
+
+    @property
+    def bounding_radius(self) -> float:
+        return math.hypot(self.half_length, self.half_breadth)
+
+    def distance_normal(self, points):
+        pts = _check_points(points)
+        return _dn_public(rectangle_distance_normal(pts, np.array(self.center), self.half_length,
+                                                    self.half_breadth, self.heading), pts)
+
+    def to_dict(self) -> dict:
+        return {"kind": "rectangle", "center": [self.center[0], self.center[1]],
+                "half_length": self.half_length, "half_breadth": self.half_breadth,
+                "heading": self.heading}
+
+
+@dataclass(frozen=True)
+class Ellipse:
+    """Ellipse of sec. 5.1.3: ``semi_major >= semi_minor`` (m), major axis at ``heading`` (rad)."""
+
+    center: tuple[float, float]
+    semi_major: float
+    semi_minor: float
+    heading: float = 0.0
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "center", _as_point(self.center, "ellipse center"))
+        a = _as_positive(self.semi_major, "ellipse semi_major")
+        b = _as_positive(self.semi_minor, "ellipse semi_minor")
+        if b > a:
+            raise ValueError(f"ellipse semi_minor ({b}) must not exceed semi_major ({a}); "
+                             "swap them and add pi/2 to heading")
+        object.__setattr__(self, "semi_major", a)
+        object.__setattr__(self, "semi_minor", b)
+        object.__setattr__(self, "heading", _as_angle(self.heading, "ellipse heading"))
+
+    @property
+    def bounding_radius(self) -> float:
+        return self.semi_major
+
+    def distance_normal(self, points):
+        pts = _check_points(points)
+        return _dn_public(ellipse_distance_normal(pts, np.array(self.center), self.semi_major,
+                                                  self.semi_minor, self.heading), pts)
+
+    def to_dict(self) -> dict:
+        return {"kind": "ellipse", "center": [self.center[0], self.center[1]],
+                "semi_major": self.semi_major, "semi_minor": self.semi_minor, "heading": self.heading}
+
+
+Obstacle = Union[Circle, Rectangle, Ellipse]
+
+_KINDS: dict[str, tuple[type, tuple[str, ...], tuple[str, ...]]] = {
+    # kind: (class, required keys, optional keys)
+    "circle": (Circle, ("center", "radius"), ()),
+    "rectangle": (Rectangle, ("center", "half_length", "half_breadth"), ("heading",)),
+    "ellipse": (Ellipse, ("center", "semi_major", "semi_minor"), ("heading",)),
+}
+
+
+def obstacle_from_dict(d: Mapping[str, Any]) -> Obstacle:
+    """Build an obstacle from ``{"kind": "circle"|"rectangle"|"ellipse", ...}`` (see ``to_dict``).
+
+    Unknown kinds, missing or unknown keys and non-finite or non-positive sizes raise ValueError.
+    """
+    if not isinstance(d, Mapping):
+        raise ValueError(f"obstacle must be a mapping with a 'kind' key, got {type(d).__name__}")
+    kind = d.get("kind")
+    if kind not in _KINDS:
+        raise ValueError(f"obstacle kind must be one of {sorted(_KINDS)}, got {kind!r}")
+    cls, required, optional = _KINDS[kind]
+    keys = set(d) - {"kind"}
+    missing = [k for k in required if k not in keys]
+    if missing:
+        raise ValueError(f"{kind} obstacle is missing key(s) {missing}")
+    unknown = sorted(keys - set(required) - set(optional))
+    if unknown:
+        raise ValueError(f"{kind} obstacle has unknown key(s) {unknown}; allowed: "
+                         f"{list(required) + list(optional)}")
+    return cls(**{k: d[k] for k in keys})
+
+
+@dataclass(frozen=True)
+class PackedObstacles:
+    """Obstacles grouped by kind as arrays, for evaluating all of them at once (no Python loop).
+
+    ``distance_normal(points)`` returns d (..., K) and n (..., K, 2) for K obstacles in the order
+    given to :func:`pack_obstacles`; ``centers`` (K, 2) and ``bounding_radii`` (K,) in that order.
+    """
+
+    circles: tuple[np.ndarray, np.ndarray]
+    rectangles: tuple[np.ndarray, ...]
+    ellipses: tuple[np.ndarray, ...]
+    order: np.ndarray  # permutation: packed (circles, rectangles, ellipses) -> given order
+    centers: np.ndarray
+    bounding_radii: np.ndarray
+
+    def __len__(self) -> int:
+        return int(self.centers.shape[0])
+
+    def distance_normal(self, points):
+        pts = np.asarray(points, dtype=float)[..., None, :]  # (..., 1, 2) broadcast against (K,)
+        parts_d, parts_n = [], []
+        c, r = self.circles
+        if c.shape[0]:
+            d, n = circle_distance_normal(pts, c, r)
+            parts_d.append(d)
+            parts_n.append(n)
+        c, a, b, h = self.rectangles
+        if c.shape[0]:
+            d, n = rectangle_distance_normal(pts, c, a, b, h)
+            parts_d.append(d)
+            parts_n.append(n)
+        c, a, b, h = self.ellipses
+        if c.shape[0]:
+            d, n = ellipse_distance_normal(pts, c, a, b, h)
+            parts_d.append(d)
+            parts_n.append(n)
+        lead = pts.shape[:-2]
+        if not parts_d:
+            return np.zeros(lead + (0,)), np.zeros(lead + (0, 2))
+        d = np.concatenate(parts_d, axis=-1)
+        n = np.concatenate(parts_n, axis=-2)
+        return d[..., self.order], n[..., self.order, :]
+
+
+def pack_obstacles(obstacles: Iterable[Obstacle] | PackedObstacles) -> PackedObstacles:
+    """Group obstacles by kind into arrays (idempotent on an already packed set)."""
+    if isinstance(obstacles, PackedObstacles):
+        return obstacles
+    obs = list(obstacles)
+    circ = [o for o in obs if isinstance(o, Circle)]
+    rect = [o for o in obs if isinstance(o, Rectangle)]
+    ell = [o for o in obs if isinstance(o, Ellipse)]
+    if len(circ) + len(rect) + len(ell) != len(obs):
+        bad = next(o for o in obs if not isinstance(o, (Circle, Rectangle, Ellipse)))
+        raise TypeError(f"not an obstacle: {bad!r}")
+    packed_list = circ + rect + ell
+    position = {id(o): i for i, o in enumerate(packed_list)}
+    order = np.array([position[id(o)] for o in obs], dtype=int)
+
+    def arr(items: Sequence[Any], attr: str) -> np.ndarray:
+        return np.array([getattr(o, attr) for o in items], dtype=float)
+
+    def centers(items: Sequence[Any]) -> np.ndarray:
+        return np.array([o.center for o in items], dtype=float).reshape(-1, 2)
+
+    return PackedObstacles(
+        circles=(centers(circ), arr(circ, "radius")),
+        rectangles=(centers(rect), arr(rect, "half_length"), arr(rect, "half_breadth"),
+                    arr(rect, "heading")),
+        ellipses=(centers(ell), arr(ell, "semi_major"), arr(ell, "semi_minor"), arr(ell, "heading")),
+        order=order,
+        centers=np.array([o.center for o in obs], dtype=float).reshape(-1, 2),
+        bounding_radii=np.array([o.bounding_radius for o in obs], dtype=float),
+    )
+
+
+__all__ = ["Circle", "Rectangle", "Ellipse", "Obstacle", "obstacle_from_dict", "PackedObstacles",
+           "pack_obstacles", "circle_distance_normal", "rectangle_distance_normal",
+           "ellipse_distance_normal", "ellipse_closest_point"]
+
