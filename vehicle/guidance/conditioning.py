@@ -1,0 +1,223 @@
+"""Command conditioning of sec. 5.4 (eqs. 81-88, Table 3): clamp f to what the vehicle can do.
+
+f (m/s^2) is split in the heading frame of the previous heading psi: f_par along
+e_par = (cos psi, sin psi), f_perp along e_perp = (-sin psi, cos psi) (starboard). The naive new
+velocity (Euler backwards, eqs. 81-83) is, in that frame, V = (u_prev + T f_par, T f_perp).
+The envelope (u_max, udot_max, r_max, rdot_max) makes the admissible set an annular sector in V:
+
+    rho_lo <= |V| <= rho_hi,   theta_lo <= angle(V) <= theta_hi,
+
+    rho_hi   = min(u_max, u_prev + T udot_max)                       (eqs. 85, 86)
+    rho_lo   = max(u_prev - T udot_max, min(u_min, rho_hi), 0)       (eq. 86, plus u_min)
+    theta_hi = min(T r_max,  T r_prev + T^2 rdot_max)                (eqs. 87, 88)
+    theta_lo = max(-T r_max, T r_prev - T^2 rdot_max)
+
+Decisions (one line each):
+- eq. 88 is read as |angle/T - r_prev| <= T rdot_max (the printed T^2/2 factor is dropped).
+- u_min (not in the chapter) keeps the commanded speed from falling below u_min (approached at
+  udot_max), so a vehicle at rest can still turn; u_min = 0 gives exactly eqs. 85-88.
+- If the state is outside the envelope (u_prev > u_max + T udot_max, |r_prev| > r_max + T rdot_max)
+  the set would be empty; the rate limits (86, 88) then win: slow down / unwind at the maximal rate.
+- Negative u_prev (backing) is treated as 0 in the geometry.
+- Table 3 is applied as printed (accelerating: keep the lateral part, put V on the outer circle, then
+  project onto the violated angle ray; braking: keep the braking part, shrink the lateral part),
+  using the violated bound of the asymmetric angle interval as psi_crit and rho_hi in place of
+  u_max/T in the braking branch; an inner-bound violation is fixed radially. If the result is
+  still outside the set (Table 3 does not guarantee it), the Euclidean projection onto the annular
+  sector finishes the job.
+- Angle of V = 0 (full stop, only if rho_lo = 0) is taken as the admissible angle nearest to 0.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from vehicle.control import Command
+from vehicle.guidance.params import GuidanceParams
+
+# numerical slack of the admissibility test (speeds in m/s, angles in rad)
+ADMISSIBLE_TOL = 1e-9
+
+
+@dataclass(frozen=True)
+class Envelope:
+    """Bounds of the admissible annular sector in V (each an array broadcast over the batch)."""
+
+    rho_lo: np.ndarray
+    rho_hi: np.ndarray
+    theta_lo: np.ndarray
+    theta_hi: np.ndarray
+
+
+def envelope(u_prev, r_prev, params: GuidanceParams) -> Envelope:
+    """The admissible annular sector for previous speed u_prev (m/s) and yaw rate r_prev (rad/s)."""
+    T = params.T
+    u = np.maximum(np.asarray(u_prev, dtype=float), 0.0)
+    r = np.asarray(r_prev, dtype=float)
+    rho_hi = np.minimum(params.u_max, u + T * params.udot_max)  # eqs. 85, 86
+    rho_lo_rate = np.maximum(u - T * params.udot_max, 0.0)  # eq. 86
+    overspeed = rho_lo_rate > rho_hi
+    rho_hi = np.where(overspeed, rho_lo_rate, rho_hi)
+    rho_lo = np.maximum(rho_lo_rate, np.minimum(params.u_min, rho_hi))
+    th_lo_88 = T * r - T * T * params.rdot_max  # eq. 88
+    th_hi_88 = T * r + T * T * params.rdot_max
+    th_lo = np.maximum(-T * params.r_max, th_lo_88)  # eq. 87
+    th_hi = np.minimum(T * params.r_max, th_hi_88)
+    empty = th_lo > th_hi
+    th_fix = np.where(th_lo_88 > T * params.r_max, th_lo_88, th_hi_88)
+    th_lo = np.where(empty, th_fix, th_lo)
+    th_hi = np.where(empty, th_fix, th_hi)
+    return Envelope(rho_lo=rho_lo, rho_hi=rho_hi, theta_lo=th_lo, theta_hi=th_hi)
+
+
+def _angle(v_par, v_perp, env: Envelope):
+    """angle(V), with the convention for V = 0 (the admissible angle nearest to 0)."""
+    rho = np.hypot(v_par, v_perp)
+    return np.where(rho > 0.0, np.arctan2(v_perp, v_par), np.clip(0.0, env.theta_lo, env.theta_hi))
+
+
+def is_admissible(v_par, v_perp, env: Envelope, tol: float = ADMISSIBLE_TOL):
+    """Whether V lies in the annular sector (up to tol in m/s and rad)."""
+    rho = np.hypot(v_par, v_perp)
+    theta = _angle(v_par, v_perp, env)
+    radial = (rho >= env.rho_lo - tol) & (rho <= env.rho_hi + tol)
+    angular = (theta >= env.theta_lo - tol) & (theta <= env.theta_hi + tol)
+    return radial & (angular | (rho <= tol))
+
+
+def project_to_sector(v_par, v_perp, env: Envelope):
+    """Nearest point of the annular sector to V (Euclidean); the sector is narrower than pi."""
+    v_par = np.asarray(v_par, dtype=float)
+    v_perp = np.asarray(v_perp, dtype=float)
+    rho = np.hypot(v_par, v_perp)
+    theta = np.where(rho > 0.0, np.arctan2(v_perp, v_par), 0.0)
+    inside = (theta >= env.theta_lo) & (theta <= env.theta_hi)
+    # within the angular range: clamp the radius along the same ray
+    r_in = np.clip(rho, env.rho_lo, env.rho_hi)
+    best_par = r_in * np.cos(theta)
+    best_perp = r_in * np.sin(theta)
+    # outside: the nearer of the two bounding radial segments
+    cands = []
+    for beta in (env.theta_lo, env.theta_hi):
+        c, s = np.cos(beta), np.sin(beta)
+        t = np.clip(v_par * c + v_perp * s, env.rho_lo, env.rho_hi)
+        cands.append((t * c, t * s))
+    (p0, q0), (p1, q1) = cands
+    first = (p0 - v_par) ** 2 + (q0 - v_perp) ** 2 <= (p1 - v_par) ** 2 + (q1 - v_perp) ** 2
+    seg_par = np.where(first, p0, p1)
+    seg_perp = np.where(first, q0, q1)
+    return np.where(inside, best_par, seg_par), np.where(inside, best_perp, seg_perp)
+
+
+@dataclass(frozen=True)
+class ClampInfo:
+    """Which stages acted (boolean arrays): Table 3 radial branch, angle branch, final projection."""
+
+    radial: np.ndarray
+    angular: np.ndarray
+    projected: np.ndarray
+
+
+def clamp_force(f_par, f_perp, u_prev, r_prev, params: GuidanceParams, return_info: bool = False):
+    """Clamp f (heading frame, m/s^2) into the admissible set by Table 3 (+ final projection).
+
+    Vectorized over any broadcastable shapes. Returns (f_par, f_perp) or (f_par, f_perp, ClampInfo).
+    Admissible inputs are returned unchanged.
+    """
+    T = params.T
+    f_par = np.asarray(f_par, dtype=float)
+    f_perp = np.asarray(f_perp, dtype=float)
+    f_par, f_perp, u_prev, r_prev = np.broadcast_arrays(f_par, f_perp, np.asarray(u_prev, float),
+                                                        np.asarray(r_prev, float))
+    env = envelope(u_prev, r_prev, params)
+    u = np.maximum(u_prev, 0.0)
+    vp = u + T * f_par  # eqs. 81-83: V = u e_par + T f
+    vq = T * f_perp
+    rho = np.hypot(vp, vq)
+    sq = np.where(vq < 0.0, -1.0, 1.0)
+
+    # --- Table 3, first block: if not (85) or (86) ---
+    too_fast = rho > env.rho_hi + ADMISSIBLE_TOL
+    too_slow = rho < env.rho_lo - ADMISSIBLE_TOL
+    accel = f_par > 0.0
+    # accelerating: keep lateral priority, put V on the outer circle
+    vq_a = sq * np.minimum(np.abs(vq), env.rho_hi)
+    vp_a = np.sqrt(np.maximum(env.rho_hi ** 2 - vq_a ** 2, 0.0))
+    # braking: limit the braking, then shrink the lateral part to the outer circle
+    vp_b = np.maximum(vp, env.rho_lo)
+    vq_b = sq * np.minimum(np.abs(vq), np.sqrt(np.maximum(env.rho_hi ** 2 - vp_b ** 2, 0.0)))
+    # inner violation (only possible with u_min or rounding): radial scaling up to rho_lo
+    scale = env.rho_lo / np.where(rho > 0.0, rho, 1.0)
+    vp_s = np.where(rho > 0.0, vp * scale, env.rho_lo)
+    vq_s = np.where(rho > 0.0, vq * scale, 0.0)
+    radial = too_fast | too_slow
+    vp = np.where(too_fast & accel, vp_a, np.where(too_fast, vp_b, np.where(too_slow & accel, vp_s,
+                                                                              np.where(too_slow, vp_b, vp))))
+    vq = np.where(too_fast & accel, vq_a, np.where(too_fast, vq_b, np.where(too_slow & accel, vq_s,
+                                                                              np.where(too_slow, vq_b, vq))))
+
+    # --- Table 3, second block: if (87) or (88) is violated ---
+    theta = _angle(vp, vq, env)
+    over = theta > env.theta_hi + ADMISSIBLE_TOL
+    under = theta < env.theta_lo - ADMISSIBLE_TOL
+    angular = (over | under) & (np.hypot(vp, vq) > 0.0)
+    psi_crit = np.where(over, env.theta_hi, env.theta_lo)
+    c, s = np.cos(psi_crit), np.sin(psi_crit)
+    dot = vp * c + vq * s
+    vp_proj = dot * c  # accelerating: orthogonal projection onto the ray psi_crit
+    vp_ang = np.where(accel, vp_proj, vp)
+    vq_ang = vp_ang * np.tan(psi_crit)  # then f_perp = (f_par + u/T) tan psi_crit
+    vp = np.where(angular, vp_ang, vp)
+    vq = np.where(angular, vq_ang, vq)
+
+    # --- guarantee: project what Table 3 left outside ---
+    projected = ~is_admissible(vp, vq, env)
+    pp, pq = project_to_sector(vp, vq, env)
+    vp = np.where(projected, pp, vp)
+    vq = np.where(projected, pq, vq)
+
+    out_par = (vp - u) / T
+    out_perp = vq / T
+    # untouched inputs come back bit-identical
+    touched = radial | angular | projected
+    out_par = np.where(touched, out_par, f_par)
+    out_perp = np.where(touched, out_perp, f_perp)
+    if return_info:
+        return out_par, out_perp, ClampInfo(radial=radial, angular=angular, projected=projected)
+    return out_par, out_perp
+
+
+def heading_frame(f, psi):
+    """Global f (..., 2) -> (f_par, f_perp) in the heading frame of psi (rad)."""
+    f = np.asarray(f, dtype=float)
+    c, s = np.cos(psi), np.sin(psi)
+    return f[..., 0] * c + f[..., 1] * s, -f[..., 0] * s + f[..., 1] * c
+
+
+def wrap_angle(a):
+    """Wrap to (-pi, pi]."""
+    return np.pi - np.mod(np.pi - np.asarray(a, dtype=float), 2.0 * np.pi)
+
+
+def command_from_clamped(f_par, f_perp, u_prev, psi_prev, r_prev, params: GuidanceParams):
+    """(udot_c, u_c, r_c, psi_c) arrays from an admissible heading-frame f (eqs. 81-84)."""
+    T = params.T
+    env = envelope(u_prev, r_prev, params)
+    u = np.maximum(np.asarray(u_prev, dtype=float), 0.0)
+    vp = u + T * np.asarray(f_par, dtype=float)
+    vq = T * np.asarray(f_perp, dtype=float)
+    u_c = np.hypot(vp, vq)  # eq. 81
+    theta = _angle(vp, vq, env)
+    udot_c = (u_c - np.asarray(u_prev, dtype=float)) / T  # eq. 82
+    r_c = theta / T  # eq. 83
+    psi_c = wrap_angle(np.asarray(psi_prev, dtype=float) + theta)
+    return udot_c, u_c, r_c, psi_c
+
+
+def condition(f, u_prev: float, psi_prev: float, r_prev: float, params: GuidanceParams) -> Command:
+    """Clamp the global-frame force f (2,) (from total_force) and form c = [udot_c u_c r_c psi_c]."""
+    f_par, f_perp = heading_frame(np.asarray(f, dtype=float).reshape(2), psi_prev)
+    f_par, f_perp = clamp_force(f_par, f_perp, u_prev, r_prev, params)
+    udot_c, u_c, r_c, psi_c = command_from_clamped(f_par, f_perp, u_prev, psi_prev, r_prev, params)
+    return Command(udot_c=float(udot_c), u_c=float(u_c), r_c=float(r_c), psi_c=float(psi_c))

@@ -1,0 +1,74 @@
+"""Parameters of the virtual-potential guidance (secs. 2.3, 2.4, 3, 5.4).
+
+The chapter gives the forms of the potentials but none of the numbers; the defaults here are ours,
+chosen for NPS AUV II formations (f = 30 m cell, cruise ~1.5 m/s, turning radius ~20 m) and checked
+by tests/test_lattice.py and tests/test_rotor.py. Forces are accelerations (m/s^2): the chapter's
+eqs. 7 and 26 are read with an implicit unit gain, so that A_plus and A_r carry metres.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from config.fields import param
+
+
+@dataclass(frozen=True, kw_only=True)
+class GuidanceParams:
+    """Gains of the potential field, formation cell, command envelope and guidance sample time."""
+
+    # --- obstacles, eqs. 6-7 ---
+    A_plus: float = param(7.5, "m", "ours (eq. 6-7, A^+)",
+                          "obstacle range scale: a_o(d) = A+/d^2 exp(A+/d); balances A_0 at ~12 m")
+    obstacle_saturation: float = param(1.0, "m/s^2", "ours (SEED-NOTES: eqs. 6-7 overflow)",
+                                       "cap on obstacle and rotor force magnitudes; below the distance"
+                                       " where it is reached (and inside) the potential is linear")
+    # --- way-point, eqs. 8-10 ---
+    A_p: float = param(0.005, "1/s^2", "ours (eq. 8, A_p^-)",
+                       "proportional way-point attraction inside d_0 = A_0/A_p")
+    A_0: float = param(0.1, "m/s^2", "ours (eq. 8, A_0^-)",
+                       "constant way-point attraction beyond d_0 (|a_w| = min(A_p d, A_0))")
+    # --- cell vertices, eqs. 11-16 ---
+    A_c: float = param(0.1, "m/s^2", "ours (eq. 11, A_c^-)", "peak vertex attraction, reached at d = d_c")
+    d_c: float = param(12.0, "m", "ours (eq. 11, d_c)", "distance of peak vertex attraction")
+    # --- rotor, eqs. 25-29 ---
+    A_r: float = param(10.0, "m", "ours (eq. 26, A^(r))",
+                       "rotor range scale: a_r(d) = A_r/d^2 exp(A_r/d), tangential to obstacles")
+    rotor_align_tol: float = param(1e-6, "1", "ours (eq. 29, case r_i = 1)",
+                                   "|sin| below which the way-point is taken as exactly behind the "
+                                   "obstacle and the velocity picks the side")
+    # --- formation, sec. 3 ---
+    f: float = param(30.0, "m", "ours (sec. 3, f)", "square-cell size: vertices at x_j + f (+-1, 0), x_j + f (0, +-1)")
+    safety_radius: float = param(8.0, "m", "ours (sec. 2, O_j^(ag))",
+                                 "radius of the safety disc around each peer (a circle obstacle)")
+    # --- command envelope, sec. 5.4 ---
+    u_max: float = param(1.8, "m/s", "ours (propeller limit 1.88 m/s)", "maximum commanded speed (eq. 85)")
+    udot_max: float = param(0.15, "m/s^2", "ours", "maximum commanded surge acceleration (eq. 86)")
+    r_max: float = param(0.08, "rad/s", "ours (~19 m turning radius at 1.5 m/s)",
+                         "maximum commanded yaw rate (eq. 87)")
+    rdot_max: float = param(0.04, "rad/s^2", "ours", "maximum commanded yaw acceleration (eq. 88)")
+    u_min: float = param(0.3, "m/s", "ours (not in the chapter)",
+                         "minimum commanded speed, approached at udot_max, so that the vehicle can "
+                         "always turn; 0 gives the chapter's set (85-88) exactly")
+    T: float = param(0.2, "s", "ours", "guidance sample time")
+
+    def __post_init__(self) -> None:
+        positive = ("A_plus", "obstacle_saturation", "A_p", "A_0", "A_c", "d_c", "A_r", "f",
+                    "u_max", "udot_max", "r_max", "rdot_max", "T")
+        for name in positive:
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and value > 0 and value < float("inf")):
+                raise ValueError(f"GuidanceParams.{name} must be a positive finite number, got {value!r}")
+        for name in ("safety_radius", "u_min", "rotor_align_tol"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and 0 <= value < float("inf")):
+                raise ValueError(f"GuidanceParams.{name} must be a non-negative finite number, got {value!r}")
+        if self.u_min > self.u_max:
+            raise ValueError(f"GuidanceParams.u_min ({self.u_min}) exceeds u_max ({self.u_max})")
+        if self.safety_radius >= self.f:
+            raise ValueError(f"GuidanceParams.safety_radius ({self.safety_radius}) must be smaller "
+                             f"than the cell size f ({self.f})")
+
+    @property
+    def d_0(self) -> float:
+        """Radius of proportional way-point attraction, d_0 = A_0 / A_p (eq. 8)."""
+        return self.A_0 / self.A_p
