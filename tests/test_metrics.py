@@ -51,7 +51,7 @@ def true_state(vid, t, path_shift=None):
 
 
 def make_run(run_dir, *, t_end=400.0, name="sim1-synthetic", dead=None, obstacles=None,
-             path_shift=None, status="completed", truncate=False):
+             path_shift=None, status="completed", truncate=False, late_death=None):
     """Write a run folder: 4 vehicles on an exact square lattice cruising to the way-point.
 
     ``dead = (vid, t)`` kills one vehicle; ``path_shift(vid, t) -> (2,)`` bends true paths."""
@@ -107,6 +107,8 @@ def make_run(run_dir, *, t_end=400.0, name="sim1-synthetic", dead=None, obstacle
             if dead and k == int(dead[1]):
                 w.write("death", vehicle=dead[0], t=float(k), k=k, reason="silent")
             w.write("truth", k=k, t=t, ids=alive, x=[true_state(v, t, path_shift) for v in alive])
+        if late_death is not None:     # a vehicle leaving at the stop, reported after the last tick
+            w.write("death", vehicle=late_death, t=t_end, k=int(t_end), reason="liveliness lost")
         summary = {"stop_reason": "time limit", "t_end": t_end, "collisions": [],
                    "min_clearance": 1.0, "min_separation": F, "arrived_since": {}}
         w.write("world_end", **summary)
@@ -257,3 +259,11 @@ def test_formation_error_of_displaced_vehicle():
     # vehicle 3's nearest peer: 1 (dist sqrt(36+1521)) vs 2 (sqrt(1296+81)): 2 -> vertex (F, F)
     assert e[0, 3] == pytest.approx(math.hypot(6.0, 9.0) / F)
     assert e[0, :3] == pytest.approx([0.0, 0.0, 0.0])
+
+
+def test_death_reported_after_the_last_tick_is_not_a_loss(tmp_path):
+    d = make_run(tmp_path / "late", t_end=400.0, late_death=1)
+    m = compute_metrics(d)
+    assert m["vehicles"]["1"]["alive_at_end"] is True and m["vehicles"]["1"]["death"] is None
+    assert m["scalars"]["n_alive_end"] == 4 and m["scalars"]["success"] is True
+    assert any("after the last tick" in w for w in m["warnings"])

@@ -418,7 +418,16 @@ def analyze(run_dir: Path) -> Analysis:
         warnings.append("no world log")
 
     ids, t, xy = truth.ids, truth.t, truth.xy
-    deaths = {int(r["vehicle"]): r for r in (logs.world.by_kind.get("death", []) if logs.world else [])}
+    deaths = {}
+    truth_recs = logs.world.by_kind.get("truth", []) if logs.world else []
+    last_k = truth_recs[-1].get("k") if truth_recs else None
+    for r in (logs.world.by_kind.get("death", []) if logs.world else []):
+        if last_k is not None and r.get("k") is not None and r["k"] > last_k:
+            # reported after the last tick closed: the vehicle left at the stop, it was not lost
+            warnings.append(f"vehicle {r['vehicle']}: death ({r.get('reason')}) reported after the "
+                            f"last tick (k = {r['k']}): ignored")
+            continue
+        deaths[int(r["vehicle"])] = r
     f = ctx.f
 
     # -- mission ---------------------------------------------------------------------------------

@@ -77,7 +77,7 @@ def fig_paths(a: Analysis, path: Path) -> Path:
         o = obstacle_outline(d)
         ax.fill(o[:, 1], o[:, 0], color="0.7", ec="0.3", lw=1.0, label="obstacle" if i == 0 else None)
     col = _colors(a.truth.ids)
-    deaths = {int(r["vehicle"]) for r in (a.logs.world.by_kind.get("death", []) if a.logs.world else [])}
+    deaths = {int(v) for v, d in a.metrics["vehicles"].items() if d.get("death")}
     for c, vid in enumerate(a.truth.ids):
         s = a.series.get(vid)
         xy = s.x[:, IX:IY + 1] if s is not None and len(s.t) else a.truth.xy[:, c]
