@@ -125,7 +125,9 @@ class UpdateReport:
 class SPUKF:
     """Sigma-point UKF of one vehicle. ``predict(u_act)`` then ``update(y)`` once per sample ``dt``."""
 
-    def __init__(self, params: UKFParams, plant_params: AUVParams, x0, P0=None, dt: float = 0.2) -> None:
+    def __init__(self, params: UKFParams, plant_params: AUVParams, x0, P0=None, dt: float = 0.2, *,
+                 model=None) -> None:
+        """``model(x, u) -> xdot`` replaces the plant's ``derivative`` (batched like it; for tests)."""
         if not dt > 0:
             raise ValueError("dt must be > 0")
         self.params = params
@@ -151,7 +153,7 @@ class SPUKF:
         }
         self._consecutive_gated = np.zeros(N_STATES, dtype=int)
         self.sigmas_f = self.points.sigma_points(self.x, self.P)
-        self._f = lambda X, U: derivative(X, U, plant_params)
+        self._f = model if model is not None else (lambda X, U: derivative(X, U, plant_params))
 
     # ------------------------------------------------------------------ helpers
     def _set_covariance(self, P: np.ndarray) -> None:
@@ -164,8 +166,10 @@ class SPUKF:
     def _sigma_points(self) -> np.ndarray:
         try:
             return self.points.sigma_points(self.x, self.P)
-        except np.linalg.LinAlgError:               # only after round-off; repair and retry once
-            self._set_covariance(self.P + self.params.eig_floor * np.eye(N_STATES) * np.trace(self.P))
+        except np.linalg.LinAlgError:      # P is kept PD, so only after round-off: repair and retry
+            w, V = np.linalg.eigh(symmetrize(self.P))
+            top = float(np.max(np.abs(w))) or 1.0
+            self.P = symmetrize((V * np.maximum(w, 1e-9 * top)) @ V.T)
             self.repairs += 1
             self.counts["repairs"] = self.repairs
             return self.points.sigma_points(self.x, self.P)
@@ -176,20 +180,23 @@ class SPUKF:
         u = np.asarray(u_act, dtype=float)
         if u.ndim != 1 or u.shape[0] not in (3, 5) or not np.all(np.isfinite(u)):
             raise ValueError("u_act must be a finite (3,) or (5,) actuator vector")
-        X = self._sigma_points()                                            # 2.1.1
-        Xf = rk4_step(self._f, X, u, self.dt, self.params.substeps)        # 2.2.1, batched
-        if not np.all(np.isfinite(Xf)):
-            self.counts["rejected_steps"] += 1                              # keep x, inflate P by Q
+        with np.errstate(all="ignore"):                                    # finiteness checked below
+            X = self._sigma_points()                                        # 2.1.1
+            Xf = rk4_step(self._f, X, u, self.dt, self.params.substeps)    # 2.2.1, batched
+            ok = bool(np.all(np.isfinite(Xf)))
+            if ok:
+                Xf[:, ANGLE_STATES] = self._angles.add(Xf, 0.0)[:, ANGLE_STATES]
+                x, P = unscented_transform(Xf, self.Wm, self.Wc, self.Q,
+                                           self._angles.mean, self._angles.residual)  # 2.2.2-2.2.3
+                ok = bool(np.all(np.isfinite(x)) and np.all(np.isfinite(P)))
+        self.counts["predict"] += 1
+        if not ok:                                  # keep the (finite) estimate, inflate P by Q
+            self.counts["rejected_steps"] += 1
             self._set_covariance(self.P + self.Q)
-            self.counts["predict"] += 1
             return
-        Xf[:, ANGLE_STATES] = self._angles.add(Xf, 0.0)[:, ANGLE_STATES]
-        x, P = unscented_transform(Xf, self.Wm, self.Wc, self.Q,
-                                   self._angles.mean, self._angles.residual)  # 2.2.2-2.2.3
         self.sigmas_f = Xf
         self.x = x
         self._set_covariance(P)
-        self.counts["predict"] += 1
 
     def update(self, y) -> UpdateReport:
         """Measurement update with the 12-channel ``y`` (NaN = faulted), Table 2, 2.2.4-2.3.5."""
@@ -197,18 +204,19 @@ class SPUKF:
         if y.shape != (N_STATES,):
             raise ValueError("y must have 12 channels")
         finite = np.isfinite(y)
-        X = self._sigma_points()                                            # 2.2.4: re-draw
-        Y = X.copy()                                                        # 2.2.5: H = identity
-        y_hat, S = unscented_transform(Y, self.Wm, self.Wc, self.R,
-                                       self._angles.mean, self._angles.residual)  # 2.2.6, 2.3.1 (+R)
-        dX = self._angles.residual(X, self.x[None, :])
-        dY = self._angles.residual(Y, y_hat[None, :])
-        Pxy = cross_covariance(dX, dY, self.Wc)                             # 2.3.2
-        nu = np.full(N_STATES, np.nan)
-        nu[finite] = self._angles.residual(np.where(finite, y, 0.0), y_hat)[finite]
-        S_diag = np.diag(S).copy()
-        g2 = self.params.gate_sigma ** 2
-        gated = finite & (nu * nu > g2 * S_diag)                            # eqs. 76-78 as a gate
+        with np.errstate(all="ignore"):                                    # finiteness checked below
+            X = self._sigma_points()                                        # 2.2.4: re-draw
+            Y = X.copy()                                                    # 2.2.5: H = identity
+            y_hat, S = unscented_transform(Y, self.Wm, self.Wc, self.R,
+                                           self._angles.mean, self._angles.residual)  # 2.2.6, 2.3.1 (+R)
+            dX = self._angles.residual(X, self.x[None, :])
+            dY = self._angles.residual(Y, y_hat[None, :])
+            Pxy = cross_covariance(dX, dY, self.Wc)                         # 2.3.2
+            nu = np.full(N_STATES, np.nan)
+            nu[finite] = self._angles.residual(np.where(finite, y, 0.0), y_hat)[finite]
+            S_diag = np.diag(S).copy()
+            g2 = self.params.gate_sigma ** 2
+            gated = finite & ~(nu * nu <= g2 * S_diag)                      # eqs. 76-78 as a gate
         release = self.params.gate_release
         if release > 0:
             gated &= ~(self._consecutive_gated >= release)
@@ -217,15 +225,21 @@ class SPUKF:
         used = finite & ~gated
         if used.any():
             m = np.flatnonzero(used)
-            Smm = symmetrize(S[np.ix_(m, m)])
-            K = np.linalg.solve(Smm, Pxy[:, m].T).T                         # 2.3.3
-            x = self._angles.add(self.x, K @ nu[m])                         # 2.3.4
-            P = self.P - K @ Smm @ K.T                                      # 2.3.5
-            if np.all(np.isfinite(x)) and np.all(np.isfinite(P)):
+            try:
+                with np.errstate(all="ignore"):
+                    Smm = symmetrize(S[np.ix_(m, m)])
+                    K = np.linalg.solve(Smm, Pxy[:, m].T).T                 # 2.3.3
+                    x = self._angles.add(self.x, K @ nu[m])                 # 2.3.4
+                    P = self.P - K @ Smm @ K.T                              # 2.3.5
+                ok = bool(np.all(np.isfinite(x)) and np.all(np.isfinite(P)))
+            except np.linalg.LinAlgError:
+                ok = False
+            if ok:
                 self.x = x
                 self._set_covariance(P)
-            else:
+            else:                                   # keep the prior; count it
                 self.counts["rejected_steps"] += 1
+                used = np.zeros(N_STATES, dtype=bool)
         self.counts["update"] += 1
         self.counts["used"] += used
         self.counts["nan_dropped"] += ~finite

@@ -130,7 +130,8 @@ class MeasurementNoiseParams:
         sums = T.sum(axis=2)
         if np.max(np.abs(sums - 1.0)) > 1e-3:
             raise ValueError(f"transition: rows must sum to 1 (within 1e-3), worst {sums.flat[np.argmax(np.abs(sums - 1))]}")
-        T = T / sums[..., None]                                     # renormalize (printed to 1e-4)
+        off = np.abs(sums - 1.0) > 1e-12                            # renormalize (printed to 1e-4);
+        T[off] = T[off] / sums[off][:, None]                        # idempotent for normalized rows
         put("transition", tuple(tuple(tuple(float(v) for v in row) for row in m) for m in T))
         S = np.asarray(self.S_y, dtype=float)
         if S.shape != (N_STATES, N_STATES) or not np.all(np.isfinite(S)):
@@ -233,19 +234,24 @@ class GaussMarkovBank:
         self.t = 0.0                                                 # time of the last sample
         self.modes = self._chain.copy()
 
-    def force_fault(self, channels: Iterable[int | str], until_t: float | None = None, *,
+    def force_fault(self, channels: Iterable[int | str], *times: float, until_t: float | None = None,
                     t_start: float | None = None, t_end: float | None = None) -> None:
         """Force ``channels`` (indices or names) into the fault state (NaN output).
 
-        ``force_fault(ch, until_t)``: from the next sample until ``until_t`` (exclusive);
-        ``force_fault(ch, t_start=a, t_end=b)``: for samples with ``a <= t < b``. The Markov chains keep
-        running underneath, so the channel resumes in whatever state its chain is in.
+        ``force_fault(ch, until_t)``: from now until ``until_t`` (exclusive);
+        ``force_fault(ch, t_start, t_end)`` (or the keywords): for samples with ``t_start <= t < t_end``.
+        The Markov chains keep running underneath, so the channel resumes in whatever state its
+        chain is in.
         """
         idx = _resolve_channels(channels)
-        if until_t is not None and (t_start is not None or t_end is not None):
-            raise TypeError("give either until_t or t_start/t_end")
+        if len(times) == 1 and until_t is None and t_start is None and t_end is None:
+            until_t = times[0]
+        elif len(times) == 2 and until_t is None and t_start is None and t_end is None:
+            t_start, t_end = times
+        elif times or (until_t is not None and (t_start is not None or t_end is not None)):
+            raise TypeError("force_fault(channels, until_t) or force_fault(channels, t_start, t_end)")
         if until_t is not None:
-            t_start, t_end = -np.inf, float(until_t)
+            t_start, t_end = None, until_t
         if t_end is None:
             raise TypeError("force_fault needs until_t or t_end")
         start = -np.inf if t_start is None else float(t_start)

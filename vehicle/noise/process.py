@@ -99,6 +99,11 @@ class ProcessNoise:
         self.w = rate_limit(self.w, proposal, self._bound)      # eq. 80 rate limit
         return self.params.scale * self.w
 
+    @staticmethod
+    def inject(x: np.ndarray, w: np.ndarray, T: float) -> np.ndarray:
+        """Same as the module-level :func:`inject`."""
+        return inject(x, w, T)
+
 
 def inject(x: np.ndarray, w: np.ndarray, T: float) -> np.ndarray:
     """State after a held acceleration disturbance ``w`` (6,) over ``T``: velocities += ``w T``.
