@@ -463,6 +463,11 @@ def summary_plots(results: list[RunResult], axes_values: dict[str, tuple], figdi
                 lab = ", ".join(f"{o} = {v:g}" for o, v in zip(others, combo)) or "all runs"
                 line, = ax.plot(xs, m, "o-", ms=4, label=lab)
                 ax.fill_between(xs, lo, hi, color=line.get_color(), alpha=0.15, lw=0)
+            if not any(np.isfinite(_value(r, key) if _value(r, key) is not None else np.nan) for r in done):
+                ax.text(0.5, 0.5, "no data (no completed run has it)", ha="center", va="center",
+                        transform=ax.transAxes, color="0.4")
+            if key in BINARY_METRICS:
+                ax.set_ylim(-0.05, 1.05)
             ax.set_xlabel(xp)
             ax.set_ylabel(label)
             ax.grid(True, alpha=0.3)
