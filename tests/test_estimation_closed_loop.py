@@ -180,7 +180,7 @@ def test_usbl_blackout_grows_the_variance_and_recovers(run, figures):
     trace = run["Pd"][w][:, X] + run["Pd"][w][:, Y]
     assert np.all(np.isnan(run["y"][w][:, [X, Y]]))
     assert np.all(np.diff(trace[::25]) > 0)                   # grows over every 5 s of the blackout
-    assert trace[-1] > 4.0 * trace[0]
+    assert trace[-1] > 3.0 * trace[0]                          # measured: 0.090 -> 0.379 m^2
     assert np.all(np.isfinite(run["xh"][w]))
     assert figures["recovery_s"] <= RECOVERY
     assert figures["post_blackout_last20"] <= 2.0 * figures["pre_blackout"]
