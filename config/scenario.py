@@ -167,24 +167,24 @@ class Scenario:
 def _array_of_tables(doc: dict, key: str, file: str) -> list[dict]:
     value = doc.get(key, [])
     if not isinstance(value, list) or not all(isinstance(v, dict) for v in value):
-        raise ConfigError(f"{file}: {key}: must be an array of tables ([[{key}]])")
+        raise ConfigError(file, key, f"must be an array of tables ([[{key}]])")
     return value
 
 
 def parse_scenario(doc: dict, *, file: str = "<scenario>") -> Scenario:
     """Build a :class:`Scenario` from a parsed TOML document."""
     if not isinstance(doc, dict):
-        raise ConfigError(f"{file}: top level must be a table")
+        raise ConfigError(file, "", "top level must be a table")
     known = {"run", "mission", "vehicles", "obstacles", "faults", *SECTIONS}
     for key in doc:
         if key not in known:
             import difflib
             close = difflib.get_close_matches(key, known, n=1)
             hint = f" (did you mean {close[0]!r}?)" if close else ""
-            raise ConfigError(f"{file}: {key}: unknown section{hint}")
+            raise ConfigError(file, key, f"unknown section{hint}")
     for key in ("run", "mission", *SECTIONS):
         if key in doc and not isinstance(doc[key], dict):
-            raise ConfigError(f"{file}: {key}: must be a table ([{key}])")
+            raise ConfigError(file, key, f"must be a table ([{key}])")
 
     run = build(RunInfo, doc.get("run", {}), file=file, where="run")
     mission = build(Mission, doc.get("mission", {}), file=file, where="mission")
@@ -201,10 +201,10 @@ def parse_scenario(doc: dict, *, file: str = "<scenario>") -> Scenario:
     vehicles = tuple(build(VehicleSpec, t, file=file, where=f"vehicles[{i}]")
                      for i, t in enumerate(_array_of_tables(doc, "vehicles", file)))
     if not vehicles:
-        raise ConfigError(f"{file}: vehicles: at least one [[vehicles]] entry is required")
+        raise ConfigError(file, "vehicles", "at least one [[vehicles]] entry is required")
     ids = [v.id for v in vehicles]
     if len(set(ids)) != len(ids):
-        raise ConfigError(f"{file}: vehicles: ids must be unique, got {ids}")
+        raise ConfigError(file, "vehicles", f"ids must be unique, got {ids}")
 
     from world.obstacles import obstacle_from_dict
     obstacles = []
@@ -212,25 +212,25 @@ def parse_scenario(doc: dict, *, file: str = "<scenario>") -> Scenario:
         try:
             obstacles.append(obstacle_from_dict(t))
         except (ValueError, TypeError, KeyError) as exc:
-            raise ConfigError(f"{file}: obstacles[{i}]: {exc}") from None
+            raise ConfigError(file, f"obstacles[{i}]", str(exc)) from None
     obstacles = tuple(obstacles)
 
     faults = tuple(build(FaultSpec, t, file=file, where=f"faults[{i}]")
                    for i, t in enumerate(_array_of_tables(doc, "faults", file)))
     for i, f in enumerate(faults):
         if f.vehicle not in ids:
-            raise ConfigError(f"{file}: faults[{i}].vehicle: no vehicle with id {f.vehicle}")
+            raise ConfigError(file, f"faults[{i}].vehicle", f"no vehicle with id {f.vehicle}")
 
     # geometric sanity: nothing may start inside an obstacle, the way-point must be free
     wp = np.asarray(mission.waypoint, float)
     for i, ob in enumerate(obstacles):
         d = float(np.atleast_1d(ob.distance_normal(wp[None, :])[0])[0])
         if d <= 0:
-            raise ConfigError(f"{file}: obstacles[{i}]: covers the way-point {tuple(wp)}")
+            raise ConfigError(file, f"obstacles[{i}]", f"covers the way-point {tuple(float(c) for c in wp)}")
         for v in vehicles:
             dv = float(np.atleast_1d(ob.distance_normal(np.asarray(v.position, float)[None, :])[0])[0])
             if dv <= 0:
-                raise ConfigError(f"{file}: obstacles[{i}]: covers the start of vehicle {v.id}")
+                raise ConfigError(file, f"obstacles[{i}]", f"covers the start of vehicle {v.id}")
     return Scenario(run=run, mission=mission, vehicles=vehicles, obstacles=obstacles, faults=faults,
                     blocks=blocks, source=file)
 
@@ -242,11 +242,11 @@ def load_scenario(path: str | Path, *, seed: int | None = None) -> Scenario:
     try:
         text = path.read_text()
     except OSError as exc:
-        raise ConfigError(f"{file}: cannot read: {exc.strerror or exc}") from None
+        raise ConfigError(file, "", f"cannot read: {exc.strerror or exc}") from None
     try:
         doc = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{file}: not valid TOML: {exc}") from None
+        raise ConfigError(file, "", f"not valid TOML: {exc}") from None
     scenario = parse_scenario(doc, file=file)
     return scenario.with_seed(seed) if seed is not None else scenario
 
@@ -255,5 +255,5 @@ def builtin_scenario(name: str) -> Path:
     """Path of a scenario shipped in ``config/scenarios`` (e.g. ``"sim1"``)."""
     p = Path(__file__).parent / "scenarios" / f"{name}.toml"
     if not p.exists():
-        raise ConfigError(f"{p}: no such built-in scenario")
+        raise ConfigError(str(p), "", "no such built-in scenario")
     return p

@@ -81,7 +81,7 @@ class VehicleAgent:
         if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
             raise ValueError(f"clock.tick_s ({clock.tick_s}) must be a whole multiple of guidance.T ({self.T})")
         self.samples_per_tick = int(round(ratio))
-        self.plant_substeps = max(1, int(round(self.T / scenario.estimator.plant_dt)))   # plant RK4 step
+        self.plant_substeps = max(1, int(round(self.T / clock.plant_dt_s)))   # plant RK4 steps per sample
         self.log = log or (lambda kind, **f: None)
 
         self.x = initial_state(spec)

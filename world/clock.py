@@ -16,6 +16,8 @@ class ClockParams:
     tick_s: float = param(1.0, "s", "design choice",
                           "simulated time per world tick (vehicles run their samples inside it)")
     time_warp: float = param(1.0, "-", "issue 5", "real-time mode only: simulated seconds per wall second")
+    plant_dt_s: float = param(0.1, "s", "design choice",
+                              "RK4 step of the true plant (the sample time T is split into such steps)")
     ack_timeout_s: float = param(30.0, "s (wall)", "design choice",
                                  "a live vehicle that does not answer a tick within this is declared dead")
 
@@ -26,6 +28,8 @@ class ClockParams:
             raise ValueError("tick_s must be > 0")
         if not self.time_warp > 0:
             raise ValueError("time_warp must be > 0")
+        if not 0 < self.plant_dt_s <= self.tick_s:
+            raise ValueError("plant_dt_s must be in (0, tick_s]")
         if not self.ack_timeout_s > 0:
             raise ValueError("ack_timeout_s must be > 0")
 

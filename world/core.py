@@ -21,6 +21,7 @@ class WorldCore:
         self.log = log or (lambda kind, **f: None)
         self.obstacles = list(scenario.obstacles)
         self.obstacle_dicts = [ob.to_dict() for ob in self.obstacles]
+        self.obstacle_wire = [obstacle_to_wire(ob, i) for i, ob in enumerate(self.obstacles)]
         wp = scenario.world
         radius = wp.arrival_radius_m or 3.0 * scenario.guidance.f
         self.tracker = WorldTracker(ids=list(scenario.ids), arrival_radius=radius,
@@ -43,7 +44,7 @@ class WorldCore:
     def sensing(self, vid: int) -> Sensing:
         """What vehicle ``vid`` senses at the start of the current tick (from its true position)."""
         idx = sensed(self.obstacles, self.truth[vid][6:8], self.sc.world.sonar_range_m)
-        obs = tuple({**self.obstacle_dicts[i], "id": i} for i in idx)
+        obs = tuple(self.obstacle_wire[i] for i in idx)
         return Sensing(k=self.k, vehicle=vid, t=self.t, obstacles=obs)
 
     def tick(self, stop: bool = False) -> Tick:
@@ -95,7 +96,20 @@ class WorldCore:
         return s
 
 
-def obstacles_from_sensing(obstacle_dicts) -> list:
-    """Obstacle shapes from the dicts of a :class:`Sensing` message (their ``id`` key dropped)."""
+def obstacle_to_wire(ob, ident: int) -> dict:
+    """An obstacle as a :class:`Sensing` entry: flat floats (``cx``, ``cy``, sizes) and its ``id``."""
+    d = ob.to_dict()
+    cx, cy = d.pop("center")
+    return {"kind": d.pop("kind"), "cx": float(cx), "cy": float(cy),
+            **{k: float(v) for k, v in d.items()}, "id": ident}
+
+
+def obstacles_from_sensing(entries) -> list:
+    """Obstacle shapes from the entries of a :class:`Sensing` message."""
     from world.obstacles import obstacle_from_dict
-    return [obstacle_from_dict({k: v for k, v in d.items() if k != "id"}) for d in obstacle_dicts]
+    out = []
+    for e in entries:
+        d = {k: v for k, v in e.items() if k not in ("id", "cx", "cy")}
+        d["center"] = (e["cx"], e["cy"])
+        out.append(obstacle_from_dict(d))
+    return out

@@ -52,6 +52,7 @@ class WorldNode:
         self.done_acks: set[int] = set()
         self.stop_signal: str | None = None
         self.death_wall: dict[int, float] = {}
+        self.stopping = False
 
     # -- MOOS-style hooks --------------------------------------------------------------------
     def on_startup(self, session) -> None:
@@ -76,7 +77,9 @@ class WorldNode:
                 self.inbox.dropped["alive_unknown"] += 1
                 return
             if mail.delete:
-                self.death_wall[vid] = time.monotonic()
+                if self.stopping:
+                    return          # vehicles leaving after the stop tick are not deaths
+                self.death_wall[vid] = time.time()
                 if vid in self.core.alive:
                     self.core.on_death(vid, "liveliness lost")
                     emit("death", vehicle=vid, t=self.core.t, reason="liveliness lost", wall=time.time())
@@ -166,6 +169,7 @@ class WorldNode:
                     emit("listening", endpoint=self.endpoint)
                     reason = self._loop(session)
                     # tell the vehicles to stop and wait (briefly) for their final acks
+                    self.stopping = True
                     self.pub_tick.put(encode(self.core.tick(stop=True), self.secret))
                     self._pump(lambda: self.done_acks >= set(self.core.alive), 10.0)
                 finally:
