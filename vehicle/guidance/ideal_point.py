@@ -21,9 +21,10 @@ from config.fields import param
 
 @dataclass(frozen=True, kw_only=True)
 class IdealPointParams:
-    lag: float = param(1.0, "s", "ours (sec. 2.1 'small first-order lag')", "time constant of the applied acceleration")
+    lag: float = param(0.3, "s", "ours (sec. 2.1 'small first-order lag')",
+                       "time constant of the applied acceleration (kept small: a lag destabilizes)")
     drag: float = param(0.07, "1/s", "ours", "linear velocity damping c; terminal speed A_0/c ~ 1.4 m/s")
-    speed_max: float = param(float("inf"), "m/s", "ours", "optional speed cap (inf: none)")
+    speed_max: float = param(1.8, "m/s", "ours (= GuidanceParams.u_max)", "speed cap (inf: none)")
     dt: float = param(0.2, "s", "ours (= guidance T)", "integration and field sampling step")
 
     def __post_init__(self) -> None:
@@ -74,3 +75,44 @@ def simulate(state: IdealPointState, force: Callable[[np.ndarray, np.ndarray], n
     if record_every:
         traj.append(state.x.copy())
     return state, np.array(traj).reshape(-1, *state.x.shape)
+
+
+def _peer_index(n: int) -> np.ndarray:
+    """(n, n-1): for each member, the indices of the others."""
+    return np.array([[j for j in range(n) if j != i] for i in range(n)], dtype=int).reshape(n, n - 1)
+
+
+def simulate_fleets(positions, guidance, point: IdealPointParams, steps: int, waypoint=None,
+                    obstacles=(), record_every: int = 0, velocities=None):
+    """Fleets of ideal points, each member steered by total_force with the others as peers.
+
+    positions (R, n, 2): R independent fleets of n points, all simulated as one batch (peers are
+    known exactly). Returns (final positions (R, n, 2), final velocities (R, n, 2), trajectory
+    (n_records, R, n, 2)).
+    """
+    from vehicle.guidance.field import total_force_batch  # local: keeps this module plant-free
+    from world.obstacles import pack_obstacles
+
+    x0 = np.asarray(positions, dtype=float)
+    R, n, _ = x0.shape
+    idx = _peer_index(n)
+    packed = pack_obstacles(obstacles)
+    state = IdealPointState.at_rest(x0.reshape(-1, 2))
+    if velocities is not None:
+        state = IdealPointState(x=state.x, v=np.asarray(velocities, float).reshape(-1, 2).copy(), a=state.a)
+
+    def force(x, v):
+        xf = x.reshape(R, n, 2)
+        peers = xf[:, idx, :].reshape(R * n, n - 1, 2)
+        f, _ = total_force_batch(x, v, waypoint, packed, peers, guidance)
+        return f
+
+    final, traj = simulate(state, force, point, steps, record_every)
+    return final.x.reshape(R, n, 2), final.v.reshape(R, n, 2), traj.reshape(-1, R, n, 2)
+
+
+def random_release(rng: np.random.Generator, fleets: int, n: int, diameter: float) -> np.ndarray:
+    """(fleets, n, 2) points uniform in a disc of the given diameter (all within it of each other)."""
+    r = 0.5 * diameter * np.sqrt(rng.random((fleets, n)))
+    th = 2.0 * np.pi * rng.random((fleets, n))
+    return np.stack((r * np.cos(th), r * np.sin(th)), axis=-1)

@@ -28,17 +28,23 @@ class GuidanceParams:
     A_0: float = param(0.1, "m/s^2", "ours (eq. 8, A_0^-)",
                        "constant way-point attraction beyond d_0 (|a_w| = min(A_p d, A_0))")
     # --- cell vertices, eqs. 11-16 ---
-    A_c: float = param(0.1, "m/s^2", "ours (eq. 11, A_c^-)", "peak vertex attraction, reached at d = d_c")
-    d_c: float = param(12.0, "m", "ours (eq. 11, d_c)", "distance of peak vertex attraction")
+    A_c: float = param(0.2, "m/s^2", "ours (eq. 11, A_c^-)", "peak vertex attraction, reached at d = d_c")
+    d_c: float = param(10.0, "m", "ours (eq. 11, d_c)",
+                      "distance of peak vertex attraction; <= f/3 keeps neighbouring cells from pulling a\n                      settled square together, and sets the capture range (~2.5 d_c)")
     # --- rotor, eqs. 25-29 ---
     A_r: float = param(10.0, "m", "ours (eq. 26, A^(r))",
-                       "rotor range scale: a_r(d) = A_r/d^2 exp(A_r/d), tangential to obstacles")
+                       "rotor range scale: a_r(d) = A_r/d^2 exp(A_r/d), tangential to obstacles;"
+                       " 0 turns the rotor off")
     rotor_align_tol: float = param(1e-6, "1", "ours (eq. 29, case r_i = 1)",
                                    "|sin| below which the way-point is taken as exactly behind the "
                                    "obstacle and the velocity picks the side")
+    rotor_tie_break: str = param("position", "-", "ours (eq. 29, case r_i = 1)",
+                                 "tie-break when the way-point is exactly behind the obstacle: "
+                                 "'position' (side of the centre line, then velocity) or 'velocity' "
+                                 "(velocity first, as printed)")
     # --- formation, sec. 3 ---
     f: float = param(30.0, "m", "ours (sec. 3, f)", "square-cell size: vertices at x_j + f (+-1, 0), x_j + f (0, +-1)")
-    safety_radius: float = param(8.0, "m", "ours (sec. 2, O_j^(ag))",
+    safety_radius: float = param(10.0, "m", "ours (sec. 2, O_j^(ag))",
                                  "radius of the safety disc around each peer (a circle obstacle)")
     # --- command envelope, sec. 5.4 ---
     u_max: float = param(1.8, "m/s", "ours (propeller limit 1.88 m/s)", "maximum commanded speed (eq. 85)")
@@ -52,16 +58,19 @@ class GuidanceParams:
     T: float = param(0.2, "s", "ours", "guidance sample time")
 
     def __post_init__(self) -> None:
-        positive = ("A_plus", "obstacle_saturation", "A_p", "A_0", "A_c", "d_c", "A_r", "f",
+        positive = ("A_plus", "obstacle_saturation", "A_p", "A_0", "A_c", "d_c", "f",
                     "u_max", "udot_max", "r_max", "rdot_max", "T")
         for name in positive:
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and value > 0 and value < float("inf")):
                 raise ValueError(f"GuidanceParams.{name} must be a positive finite number, got {value!r}")
-        for name in ("safety_radius", "u_min", "rotor_align_tol"):
+        for name in ("A_r", "safety_radius", "u_min", "rotor_align_tol"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and 0 <= value < float("inf")):
                 raise ValueError(f"GuidanceParams.{name} must be a non-negative finite number, got {value!r}")
+        if self.rotor_tie_break not in ("position", "velocity"):
+            raise ValueError(f"GuidanceParams.rotor_tie_break must be 'position' or 'velocity', "
+                             f"got {self.rotor_tie_break!r}")
         if self.u_min > self.u_max:
             raise ValueError(f"GuidanceParams.u_min ({self.u_min}) exceeds u_max ({self.u_max})")
         if self.safety_radius >= self.f:

@@ -4,9 +4,14 @@ Decision (eq. 29, SEED-NOTES): the rotor of obstacle i acts where the obstacle l
 vehicle and the way-point, i.e. where the direction to the way-point has a negative component along
 the outward normal n_i; it pushes along the boundary, t = side * perp(n_i) with perp(n) = (-n_y, n_x)
 and side = -sign((w - x_i)/|w - x_i| x n_i) (x_i the obstacle centre, eq. 28), which sends the
-vehicle round on the side it is already on (the shorter way for a centred way-point); when that
-cross product vanishes (way-point exactly behind the obstacle, e.g. a flat face square to it) the
-velocity's tangential component picks the side, then the vehicle's side of the centre line, then +1.
+vehicle round on the side it is already on (the shorter way for a centred way-point). When that
+cross product vanishes (way-point exactly behind the obstacle, which for a rectangle holds on a whole
+face square to it) the tie is broken, by default, by the vehicle's side of the line from the
+obstacle centre to the way-point, then by the velocity's tangential component (eq. 29, case r_i = 1),
+then +1; ``rotor_tie_break = "velocity"`` puts the velocity first, as printed. The default is
+position-first because, measured in a U-shaped trap, velocity-first makes the point shuttle between
+the inner corners, gaining speed from the rotor and penetrating the walls (docs/guidance.md), and a
+noisy velocity estimate flips the side of a vehicle approaching a face head-on.
 Magnitude eq. 26, a_r = A_r/d^2 exp(A_r/d), saturated like the obstacle term. A_r = 0 turns it off.
 """
 from __future__ import annotations
@@ -55,9 +60,13 @@ def rotor_forces(position, velocity, waypoint, d, n, centers, params: GuidancePa
     speed = np.hypot(v[..., 0], v[..., 1])
     rel, _ = _unit(x - c)
     pos_side = _cross(c_to_wp, rel)
-    side = np.where(np.abs(cr) > tol, -np.sign(cr),
-                    np.where(np.abs(v_t) > tol * speed, np.sign(v_t),
-                             np.where(np.abs(pos_side) > tol, -np.sign(pos_side), 1.0)))
+    by_velocity = np.abs(v_t) > tol * speed
+    by_position = np.abs(pos_side) > tol
+    if params.rotor_tie_break == "velocity":  # eq. 29 as printed: the velocity, then the position
+        tie = np.where(by_velocity, np.sign(v_t), np.where(by_position, -np.sign(pos_side), 1.0))
+    else:  # default: the vehicle's side of the centre line, then the velocity
+        tie = np.where(by_position, -np.sign(pos_side), np.where(by_velocity, np.sign(v_t), 1.0))
+    side = np.where(np.abs(cr) > tol, -np.sign(cr), tie)
 
     a_r = obstacle_magnitude(d, params.A_r, params.obstacle_saturation)  # eq. 26, saturated
     return np.where(active[..., None], (a_r * side)[..., None] * perp, 0.0)  # eq. 25
