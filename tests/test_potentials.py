@@ -170,3 +170,72 @@ def test_peak_of_printed_normalization_would_fail():
     printed_peak = P.A_c / P.d_c * P.d_c * np.exp(1 - 0.5)
     assert printed_peak == pytest.approx(P.A_c * np.sqrt(np.e))
     assert abs(vertex_magnitude(P.d_c, P.A_c, P.d_c) - printed_peak) > 0.5 * P.A_c
+
+
+# --- the total field (eq. 2, 20-21) ---
+
+SCENE = [Circle((60.0, 10.0), 12.0), Rectangle((120.0, -30.0), 40.0, 8.0, 0.3),
+         Ellipse((20.0, -60.0), 25.0, 3.0, -0.8)]
+WAYPOINT = np.array([200.0, 0.0])
+PEERS = np.array([[0.0, 0.0], [P.f, 0.0], [10.0, 40.0]])
+
+
+def test_total_force_finite_everywhere():
+    from vehicle.guidance.field import total_force, total_force_batch
+    from vehicle.guidance.lattice import cell_vertices
+    gx, gy = np.meshgrid(np.linspace(-60, 260, 161), np.linspace(-120, 120, 121))
+    grid = np.stack((gx.ravel(), gy.ravel()), -1)
+    special = np.concatenate((PEERS, cell_vertices(PEERS, P.f).reshape(-1, 2), WAYPOINT[None],
+                              np.array([o.center for o in SCENE])))
+    pts = np.concatenate((grid, special))
+    for vel in ([0.0, 0.0], [1.0, -0.5]):
+        v = np.broadcast_to(vel, pts.shape)
+        f, parts = total_force_batch(pts, v, WAYPOINT, SCENE, np.broadcast_to(PEERS, (len(pts), 3, 2)), P)
+        assert np.all(np.isfinite(f))
+        bound = 2 * len(SCENE) * P.obstacle_saturation + P.A_0 + len(PEERS) * (P.obstacle_saturation + 4 * P.A_c)
+        assert np.linalg.norm(f, axis=1).max() <= bound
+        assert np.allclose(parts.total, f)
+        inside = np.any(np.stack([o.distance_normal(pts)[0] < 0 for o in SCENE]), axis=0)
+        assert inside.sum() > 50
+        # inside an obstacle the field pushes out (outward normal of the obstacle it is in)
+        for o in SCENE:
+            d, n = o.distance_normal(pts)
+            deep = d < -1.0
+            assert np.all(np.sum(parts.obstacles[deep] * n[deep], axis=1) > 0)
+    # the single-vehicle call is the batch call
+    for p in special:
+        f1, parts1 = total_force(p, [0.3, 0.1], WAYPOINT, SCENE, PEERS, P)
+        fb, _ = total_force_batch(p[None], np.array([[0.3, 0.1]]), WAYPOINT, SCENE, PEERS[None], P)
+        assert f1.shape == (2,) and np.allclose(f1, fb[0]) and np.all(np.isfinite(f1))
+        assert set(parts1.as_dict()) == {"obstacles", "rotor", "waypoint", "vertices", "peers"}
+    # no features at all: no force; no way-point: no way-point term and no rotor
+    f0, _ = total_force([1.0, 2.0], [0, 0], None, [], np.zeros((0, 2)), P)
+    assert np.all(f0 == 0)
+    _, parts = total_force([40.0, 10.0], [1, 0], None, SCENE, PEERS, P)
+    assert np.all(parts.waypoint == 0) and np.all(parts.rotor == 0)
+
+
+def test_stator_field_is_minus_gradient_of_total_potential():
+    import dataclasses
+    from vehicle.guidance.field import total_force_batch
+    stator = dataclasses.replace(P, A_r=0.0)
+    g = rng(25, "potentials-total")
+    pts = g.uniform([-60, -120], [260, 120], size=(1500, 2))
+    d_s = saturation_distance(P.A_plus, P.obstacle_saturation)
+    ok = np.ones(len(pts), bool)
+    for o in SCENE:
+        d, _ = o.distance_normal(pts)
+        ok &= ~_medial(o, pts, 1e-3) & (np.abs(d - d_s) > 1e-3) & (np.abs(d) > 1e-3)
+    pts = pts[ok]
+
+    def potential(x):
+        total = waypoint_potential(np.linalg.norm(x - WAYPOINT, axis=-1), P.A_p, P.A_0)
+        for o in SCENE:
+            total = total + obstacle_potential(o.distance_normal(x)[0], P.A_plus, P.obstacle_saturation)
+        return total + lattice_potential(x, np.broadcast_to(PEERS, (len(x), 3, 2)), P)
+
+    def force(x):
+        return total_force_batch(x, np.zeros_like(x), WAYPOINT, SCENE,
+                                 np.broadcast_to(PEERS, (len(x), 3, 2)), stator)[0]
+
+    _assert_force_is_minus_gradient(force, potential, pts)
