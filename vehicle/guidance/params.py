@@ -26,18 +26,20 @@ class GuidanceParams:
     A_p: float = param(0.005, "1/s^2", "ours (eq. 8, A_p^-)",
                        "proportional way-point attraction inside d_0 = A_0/A_p")
     A_0: float = param(0.1, "m/s^2", "ours (eq. 8, A_0^-)",
-                       "constant way-point attraction beyond d_0 (|a_w| = min(A_p d, A_0))")
+                       "constant way-point attraction beyond d_0 (magnitude min(A_p d, A_0))")
     # --- cell vertices, eqs. 11-16 ---
-    A_c: float = param(0.2, "m/s^2", "ours (eq. 11, A_c^-)", "peak vertex attraction, reached at d = d_c")
+    A_c: float = param(0.2, "m/s^2", "ours (eq. 11, A_c^-)",
+                       "peak vertex attraction, reached at d = d_c (formation keeping beats A_0)")
     d_c: float = param(10.0, "m", "ours (eq. 11, d_c)",
-                      "distance of peak vertex attraction; <= f/3 keeps neighbouring cells from pulling a\n                      settled square together, and sets the capture range (~2.5 d_c)")
+                       "distance of peak vertex attraction; <= f/3 keeps neighbouring cells from "
+                       "pulling a settled square together; sets the capture range (~3 d_c)")
     # --- rotor, eqs. 25-29 ---
     A_r: float = param(10.0, "m", "ours (eq. 26, A^(r))",
                        "rotor range scale: a_r(d) = A_r/d^2 exp(A_r/d), tangential to obstacles;"
                        " 0 turns the rotor off")
     rotor_align_tol: float = param(1e-6, "1", "ours (eq. 29, case r_i = 1)",
-                                   "|sin| below which the way-point is taken as exactly behind the "
-                                   "obstacle and the velocity picks the side")
+                                   "cross product (sine) below which the way-point counts as exactly "
+                                   "behind the obstacle and the tie-break picks the side")
     rotor_tie_break: str = param("position", "-", "ours (eq. 29, case r_i = 1)",
                                  "tie-break when the way-point is exactly behind the obstacle: "
                                  "'position' (side of the centre line, then velocity) or 'velocity' "
@@ -45,7 +47,8 @@ class GuidanceParams:
     # --- formation, sec. 3 ---
     f: float = param(30.0, "m", "ours (sec. 3, f)", "square-cell size: vertices at x_j + f (+-1, 0), x_j + f (0, +-1)")
     safety_radius: float = param(10.0, "m", "ours (sec. 2, O_j^(ag))",
-                                 "radius of the safety disc around each peer (a circle obstacle)")
+                                 "radius of the safety disc around each peer (a circle obstacle, "
+                                 "gain A_plus); large enough to break two points sharing a vertex")
     # --- command envelope, sec. 5.4 ---
     u_max: float = param(1.8, "m/s", "ours (propeller limit 1.88 m/s)", "maximum commanded speed (eq. 85)")
     udot_max: float = param(0.15, "m/s^2", "ours", "maximum commanded surge acceleration (eq. 86)")
