@@ -176,14 +176,18 @@ def prepare_run_dir(scenario, run_dir: Path, run_id: str, extra: dict | None = N
 
 
 def launch(scenario, run_dir: Path, *, quiet: bool = False, inherit_signals: bool = True,
-           on_event=None, join_timeout_s: float = 60.0) -> dict:
-    """Run ``scenario`` as a multi-process fleet. Returns the run record written to run.json."""
+           on_event=None, join_timeout_s: float = 60.0, secret: bytes | None = None) -> dict:
+    """Run ``scenario`` as a multi-process fleet. Returns the run record written to run.json.
+
+    ``on_event(event, supervisor)`` is called for every event the world emits (tests use it to
+    inject faults); ``secret`` defaults to a fresh random per-run key.
+    """
     run_dir = Path(run_dir)
     run_id = uuid.uuid4().hex[:12]
-    resolved = prepare_run_dir(scenario, run_dir, run_id, {"mode": "processes"})
     endpoint = endpoint_for_run(scenario.zenoh, run_dir, run_id)
+    resolved = prepare_run_dir(scenario, run_dir, run_id, {"mode": "processes", "endpoint": endpoint})
     env = dict(os.environ)
-    env[SECRET_ENV] = secret_to_env(new_secret())
+    env[SECRET_ENV] = secret_to_env(secret if secret is not None else new_secret())
     env["PYTHONUNBUFFERED"] = "1"
     env.setdefault("RUST_LOG", "error")
     sup = Supervisor(run_dir, env)
@@ -231,7 +235,7 @@ def launch(scenario, run_dir: Path, *, quiet: bool = False, inherit_signals: boo
                 ev = None
             if ev is not None:
                 if on_event is not None:
-                    on_event(ev)
+                    on_event(ev, sup)
                 kind = ev.get("event")
                 if kind == "progress" and progress:
                     progress.show(ev, scenario.world.t_max_s, len(scenario.vehicles))

@@ -240,7 +240,7 @@ def launch_runner(stop: threading.Event) -> Runner:
     def run(scenario, run_dir: Path) -> dict:
         from world.launcher import launch
 
-        def on_event(_ev):
+        def on_event(_ev, _sup=None):
             if stop.is_set():
                 raise SweepStopped("sweep interrupted")
         return launch(scenario, run_dir, quiet=True, inherit_signals=False, on_event=on_event)

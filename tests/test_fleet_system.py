@@ -1,0 +1,41 @@
+"""System tests: real OS processes over real zenoh sessions (issue 5).
+
+Each test launches the world and one process per vehicle with ``world.launcher.launch`` and waits
+on the processes' own events (the launcher returns when the world has ended); nothing sleeps.
+"""
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from fleet_util import max_difference, trajectories
+from world.inprocess import run_inprocess
+from world.launcher import launch
+
+pytestmark = pytest.mark.system
+
+
+def test_zenoh_lockstep_equals_inprocess_and_repeats(short_sim1, tmp_path):
+    rec_a = launch(short_sim1, tmp_path / "zenoh-a", quiet=True, inherit_signals=False)
+    rec_b = launch(short_sim1, tmp_path / "zenoh-b", quiet=True, inherit_signals=False)
+    run_inprocess(short_sim1, tmp_path / "inproc")
+    for rec in (rec_a, rec_b):
+        assert rec["status"] == "completed", rec
+        assert set(rec["exit_codes"].values()) == {0}, rec["exit_codes"]
+        assert rec["stop_reason"] == "time limit"
+    a, b = trajectories(tmp_path / "zenoh-a"), trajectories(tmp_path / "zenoh-b")
+    c = trajectories(tmp_path / "inproc")
+    assert len(a[0]["t"]) == 300                       # 60 s at T = 0.2 s
+    assert max_difference(a, b) == 0.0                 # two zenoh runs, same seed: identical
+    assert max_difference(a, c) <= 1e-9                # zenoh lockstep == in-process
+    # the vehicles really talked: estimates were received over zenoh and fed to the channel
+    summary = json.loads((tmp_path / "zenoh-a" / "summary.json").read_text())
+    assert summary["inbox"]["dropped_total"] == 0
+
+
+def test_different_seed_gives_a_different_run(short_sim1, tmp_path):
+    run_inprocess(short_sim1, tmp_path / "s1")
+    run_inprocess(short_sim1.with_seed(2), tmp_path / "s2")
+    a, b = trajectories(tmp_path / "s1"), trajectories(tmp_path / "s2")
+    assert max_difference(a, b) > 1e-3
