@@ -175,7 +175,6 @@ def test_command_batch_matches_scalar():
         assert abs(wrap_angle(c.psi_c - psic[i])) < 1e-9
 
 
-finite = st.floats(allow_nan=False, allow_infinity=False, width=64)
 
 
 @settings(max_examples=300, deadline=None)
