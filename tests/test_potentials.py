@@ -207,7 +207,7 @@ def test_total_force_finite_everywhere():
         f1, parts1 = total_force(p, [0.3, 0.1], WAYPOINT, SCENE, PEERS, P)
         fb, _ = total_force_batch(p[None], np.array([[0.3, 0.1]]), WAYPOINT, SCENE, PEERS[None], P)
         assert f1.shape == (2,) and np.allclose(f1, fb[0]) and np.all(np.isfinite(f1))
-        assert set(parts1.as_dict()) == {"obstacles", "rotor", "waypoint", "vertices", "peers"}
+        assert set(parts1.as_dict()) == {"obstacles", "rotor", "waypoint", "vertices", "peers", "damping"}
     # no features at all: no force; no way-point: no way-point term and no rotor
     f0, _ = total_force([1.0, 2.0], [0, 0], None, [], np.zeros((0, 2)), P)
     assert np.all(f0 == 0)

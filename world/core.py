@@ -25,7 +25,7 @@ class WorldCore:
         wp = scenario.world
         radius = wp.arrival_radius_m or 3.0 * scenario.guidance.f
         self.tracker = WorldTracker(ids=list(scenario.ids), arrival_radius=radius,
-                                    settle_time=wp.settle_time_s)
+                                    settle_time=wp.settle_time_s, settle_speed=wp.settle_speed_mps)
         self.truth: dict[int, np.ndarray] = {v.id: initial_state(v) for v in scenario.vehicles}
         self.alive: list[int] = sorted(scenario.ids)
         self.dead: dict[int, dict] = {}

@@ -22,12 +22,16 @@ class WorldParams:
                                     "radius around the way-point that counts as arrived; 0 = 3 x cell size f")
     settle_time_s: float = param(60.0, "s", "design choice",
                                  "the run ends once every vehicle has stayed arrived this long")
+    settle_speed_mps: float = param(0.5, "m/s", "design choice",
+                                    "arrived also means moving slower than this (parked, sec. 6.1)")
     t_max_s: float = param(1500.0, "s", "design choice", "time limit of a run")
 
     def __post_init__(self) -> None:
         for name in ("sonar_range_m", "collision_distance_m", "settle_time_s", "t_max_s"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} must be > 0")
+        if not self.settle_speed_mps > 0:
+            raise ValueError("settle_speed_mps must be > 0")
         if not self.arrival_radius_m >= 0:
             raise ValueError("arrival_radius_m must be >= 0")
 
@@ -63,6 +67,7 @@ class WorldTracker:
     ids: list[int]
     arrival_radius: float
     settle_time: float
+    settle_speed: float = float("inf")
     arrived_since: dict[int, float | None] = field(default_factory=dict)
     collisions: list[dict] = field(default_factory=list)
     min_clearance: float = float("inf")
@@ -94,8 +99,9 @@ class WorldTracker:
                                                 "other": ids[b]})
             if waypoint is not None:
                 dist = np.linalg.norm(xy - np.asarray(waypoint, float)[None, :], axis=1)
-                for i, d in zip(ids, dist):
-                    if d <= self.arrival_radius:
+                speed = np.array([np.hypot(truth[i][0], truth[i][1]) for i in ids])
+                for i, d, sp in zip(ids, dist, speed):
+                    if d <= self.arrival_radius and sp <= self.settle_speed:
                         if self.arrived_since.get(i) is None:
                             self.arrived_since[i] = t
                     else:

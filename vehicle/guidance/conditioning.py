@@ -215,9 +215,27 @@ def command_from_clamped(f_par, f_perp, u_prev, psi_prev, r_prev, params: Guidan
     return udot_c, u_c, r_c, psi_c
 
 
+def turn_around(f_par, f_perp, u_prev, params: GuidanceParams):
+    """An AUV cannot back up (our addition to sec. 5.4): a force behind the beam (f_par < 0) of at
+    least ``turn_force_min`` is read as "turn around": the lateral part becomes |f| on the side of
+    f_perp (starboard on an exact tie) and the surge part drives the speed towards ``turn_speed``,
+    at which the rudder can turn the vehicle. Smaller or forward forces pass unchanged (a vehicle
+    parked at its vertex stays parked)."""
+    f_par = np.asarray(f_par, dtype=float)
+    f_perp = np.asarray(f_perp, dtype=float)
+    mag = np.hypot(f_par, f_perp)
+    behind = (f_par < 0.0) & (mag >= params.turn_force_min)
+    side = np.where(f_perp < 0.0, -1.0, 1.0)
+    drive = np.clip((params.turn_speed - np.maximum(np.asarray(u_prev, dtype=float), 0.0)) / params.T,
+                    -params.udot_max, params.udot_max)
+    return np.where(behind, drive, f_par), np.where(behind, side * mag, f_perp)
+
+
 def condition(f, u_prev: float, psi_prev: float, r_prev: float, params: GuidanceParams) -> Command:
     """Clamp the global-frame force f (2,) (from total_force) and form c = [udot_c u_c r_c psi_c]."""
     f_par, f_perp = heading_frame(np.asarray(f, dtype=float).reshape(2), psi_prev)
+    if params.turn_speed > 0:
+        f_par, f_perp = turn_around(f_par, f_perp, u_prev, params)
     f_par, f_perp = clamp_force(f_par, f_perp, u_prev, r_prev, params)
     udot_c, u_c, r_c, psi_c = command_from_clamped(f_par, f_perp, u_prev, psi_prev, r_prev, params)
     return Command(udot_c=float(udot_c), u_c=float(u_c), r_c=float(r_c), psi_c=float(psi_c))

@@ -28,15 +28,16 @@ class ForceParts:
     waypoint: np.ndarray  # eq. 21 second term
     vertices: np.ndarray  # peers' cell vertices, eq. 21 third sum
     peers: np.ndarray  # peers' safety discs (obstacle term)
+    damping: np.ndarray  # viscous dissipation -c v (our addition, see GuidanceParams.damping)
 
     @property
     def total(self) -> np.ndarray:
-        return self.obstacles + self.rotor + self.waypoint + self.vertices + self.peers
+        return self.obstacles + self.rotor + self.waypoint + self.vertices + self.peers + self.damping
 
     def as_dict(self) -> dict[str, list]:
         """Plain lists for logging and messages."""
         return {k: np.asarray(getattr(self, k)).tolist()
-                for k in ("obstacles", "rotor", "waypoint", "vertices", "peers")}
+                for k in ("obstacles", "rotor", "waypoint", "vertices", "peers", "damping")}
 
 
 def total_force_batch(positions, velocities, waypoint, obstacles: Iterable[Obstacle] | PackedObstacles,
@@ -65,7 +66,9 @@ def total_force_batch(positions, velocities, waypoint, obstacles: Iterable[Obsta
         a_vert, a_peer = lattice_forces(x, peers, params, peer_valid)
     else:
         a_vert, a_peer = zeros, zeros
-    parts = ForceParts(obstacles=a_obs, rotor=a_rot, waypoint=a_wp, vertices=a_vert, peers=a_peer)
+    a_damp = -params.damping * v if params.damping else zeros
+    parts = ForceParts(obstacles=a_obs, rotor=a_rot, waypoint=a_wp, vertices=a_vert, peers=a_peer,
+                       damping=a_damp)
     return parts.total, parts
 
 
@@ -80,5 +83,5 @@ def total_force(position, velocity, waypoint: Optional[np.ndarray],
     peers = np.asarray(peer_positions, dtype=float).reshape(1, -1, 2)
     f, parts = total_force_batch(x, v, waypoint, obstacles, peers, params)
     single = ForceParts(**{k: getattr(parts, k)[0] for k in
-                           ("obstacles", "rotor", "waypoint", "vertices", "peers")})
+                           ("obstacles", "rotor", "waypoint", "vertices", "peers", "damping")})
     return f[0], single

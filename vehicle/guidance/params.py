@@ -44,6 +44,10 @@ class GuidanceParams:
                                  "tie-break when the way-point is exactly behind the obstacle: "
                                  "'position' (side of the centre line, then velocity) or 'velocity' "
                                  "(velocity first, as printed)")
+    # --- dissipation, sec. 2.1 ---
+    damping: float = param(0.0, "1/s", "ours (sec. 2.1: the chapter relies on lag for dissipation)",
+                           "viscous term -damping * v added to f; the guidance's velocity command is a "
+                           "double integrator of f, which lag alone does not damp. 0 = the chapter's field")
     # --- formation, sec. 3 ---
     f: float = param(30.0, "m", "ours (sec. 3, f)", "square-cell size: vertices at x_j + f (+-1, 0), x_j + f (0, +-1)")
     safety_radius: float = param(10.0, "m", "ours (sec. 2, O_j^(ag))",
@@ -58,6 +62,11 @@ class GuidanceParams:
     u_min: float = param(0.3, "m/s", "ours (not in the chapter)",
                          "minimum commanded speed, approached at udot_max, so that the vehicle can "
                          "always turn; 0 gives the chapter's set (85-88) exactly")
+    turn_speed: float = param(0.0, "m/s", "ours (not in the chapter; an AUV cannot back up)",
+                              "a force behind the beam turns the vehicle around at this speed; 0 = off "
+                              "(the chapter's point-mass reading)")
+    turn_force_min: float = param(0.03, "m/s^2", "ours",
+                                  "smallest backward force that triggers a turn-around")
     T: float = param(0.2, "s", "ours", "guidance sample time")
 
     def __post_init__(self) -> None:
