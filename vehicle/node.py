@@ -138,6 +138,7 @@ class VehicleNode:
                 self.heard_upto[sender] = seq
         for m in agent.advance():
             self.pub_est.put(encode(m, self.secret))
+        self.log.commit()
         self.pub_truth.put(encode(Truth(sender=self.id, k=tick.k, t=agent.t,
                                         x=tuple(float(v) for v in agent.truth)), self.secret))
         self.pub_ack.put(encode(Ack(sender=self.id, k=tick.k, sent=agent.seq, status="ok"), self.secret))

@@ -115,12 +115,17 @@ class Supervisor:
         self.poll()
 
     def wait_all(self, timeout_s: float) -> bool:
+        """Wait for every child to end by itself; False if some are still running at the deadline."""
         deadline = time.monotonic() + timeout_s
-        for c in self.children.values():
-            try:
-                c.proc.wait(timeout=max(0.0, deadline - time.monotonic()))
-            except subprocess.TimeoutExpired:
+        while self.running():
+            if time.monotonic() >= deadline:
                 return False
+            for c in self.running():
+                try:
+                    c.proc.wait(timeout=0.02)
+                except subprocess.TimeoutExpired:
+                    pass
+            self.poll()
         self.poll()
         return True
 
@@ -275,6 +280,7 @@ def launch(scenario, run_dir: Path, *, quiet: bool = False, inherit_signals: boo
         "ended": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
         "wall_s": time.monotonic() - t0,
         "exit_codes": {name: c.returncode for name, c in sup.children.items()},
+        "exit_times": {name: c.ended for name, c in sup.children.items()},
         "stop_reason": summary.get("stop_reason"),
         "world_exit": (world_end or {}).get("reason"),
     })

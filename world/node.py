@@ -146,6 +146,7 @@ class WorldNode:
                 r = self.results[vid]
                 core.on_result(vid, core.k, r["x"], r["sent"])
             done = core.end_tick()
+            self.log.commit()
             now = time.monotonic()
             if done or now - last_progress >= self.progress_every_s:
                 last_progress = now

@@ -1,8 +1,9 @@
 """Run logs: each process appends msgpack records to its own file; a reader loads a run into numpy.
 
 A log file is a plain concatenation of msgpack maps, each with a ``"kind"`` key. The writer buffers
-records and appends them to the file every ``flush_every`` records or ``flush_s`` seconds of wall
-time (and on close), so a killed process loses at most its last flush interval. The reader stops at
+records, hands them to the OS at every :meth:`LogWriter.commit` (the process shells commit once per
+tick, so a killed process loses at most the tick in progress) and fsyncs them every ``flush_every``
+records or ``flush_s`` seconds of wall time, and on close. The reader stops at
 a truncated or damaged tail and reports how many bytes it could not read.
 """
 from __future__ import annotations
@@ -62,11 +63,18 @@ class LogWriter:
                 or time.monotonic() - self._last_flush >= self.params.flush_s):
             self.flush()
 
-    def flush(self) -> None:
+    def commit(self) -> None:
+        """Hand the buffered records to the OS (no fsync): they survive the process being killed.
+        Process shells call this once per tick, so SIGKILL loses at most the tick in progress."""
         if self._buf and self._fh is not None:
             self._fh.write(b"".join(self._buf))
-            os.fsync(self._fh.fileno())
             self._buf.clear()
+
+    def flush(self) -> None:
+        """Commit and fsync (survives a machine crash too); done every flush interval."""
+        self.commit()
+        if self._fh is not None:
+            os.fsync(self._fh.fileno())
         self._last_flush = time.monotonic()
 
     def close(self) -> None:

@@ -1,0 +1,52 @@
+"""A bad scenario file: one clear line naming the file, the key and the problem; exit code 2;
+nothing started (issue 6)."""
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from config.scenario import builtin_scenario
+
+SIM1 = builtin_scenario("sim1").read_text()
+
+CASES = {
+    "unknown_key": (SIM1.replace("[world]", "[world]\nsettle_tme_s = 3.0"), "world.settle_tme_s",
+                    "unknown"),
+    "wrong_type": (SIM1.replace('name = "sim1"', 'name = 12'), "run.name", "str"),
+    "obstacle_on_waypoint": (SIM1 + '\n[[obstacles]]\nkind = "circle"\ncenter = [600.0, 15.0]\n'
+                             'radius = 5.0\n', "obstacles[2]", "way-point"),
+    "negative_time_step": (SIM1 + "\n[clock]\ntick_s = -1.0\n", "clock", "tick_s"),
+    "unknown_section": (SIM1 + "\n[gudiance]\nf = 3.0\n", "gudiance", "guidance"),
+    "not_toml": ("[run\nname=", "", "TOML"),
+    "bad_channel": (SIM1 + "\n[channel]\nloss_prob = 1.5\n", "channel", "loss_prob"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(CASES))
+def test_bad_scenario_is_refused_with_one_clear_line(case, tmp_path):
+    text, key, problem = CASES[case]
+    bad = tmp_path / f"{case}.toml"
+    bad.write_text(text)
+    out = tmp_path / "run"
+    proc = subprocess.run([sys.executable, "-m", "world.cli", "run", str(bad), "--out", str(out)],
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2, proc.stderr
+    lines = [l for l in proc.stderr.splitlines() if l.strip()]
+    assert len(lines) == 1, proc.stderr
+    line = lines[0]
+    assert str(bad) in line and key in line and problem.lower() in line.lower(), line
+    assert "Traceback" not in proc.stderr
+    assert not out.exists()          # nothing started, no run folder
+
+
+def test_vehicle_process_refuses_a_bad_scenario_too(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text(SIM1.replace("[world]", "[world]\nnope = 1"))
+    proc = subprocess.run([sys.executable, "-m", "vehicle", "--scenario", str(bad), "--id", "0",
+                           "--run-dir", str(tmp_path / "r"), "--endpoint", "unixsock-stream//tmp/x",
+                           "--run-id", "x"], capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2 and "world.nope" in proc.stderr
+    assert not (tmp_path / "r").exists()
