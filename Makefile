@@ -15,13 +15,16 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 run: $(STAMP)
-	$(BIN)/auvfleet demo
+	$(BIN)/auvfleet run sim1
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q
 
 bench: $(STAMP)
 	$(BIN)/python bench/bench_dynamics.py
+	$(BIN)/python bench/bench_ukf.py
+	$(BIN)/python bench/bench_fleet.py
+	$(BIN)/python bench/guidance_report.py
 
 clean:
 	rm -rf $(VENV) runs

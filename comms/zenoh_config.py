@@ -48,6 +48,10 @@ class ZenohParams:
     user: str = param("", "", "design", "usrpwd user name (client side)")
     password_env: str = param("", "", "design", "name of the environment variable holding the password")
     dictionary_file: str = param("", "", "design", "router side 'user:password' lines file")
+    endpoint: str = param("", "", "design",
+                          "the fleet's router endpoint, for processes started by hand (python -m world / "
+                          "python -m vehicle); '' = the launcher picks one per run")
+    run_id: str = param("", "", "design", "run id of a fleet joined by hand; '' = the launcher's")
 
     def __post_init__(self) -> None:
         if self.transport not in TRANSPORTS:

@@ -2,7 +2,7 @@
 
 Normally started by ``auvfleet run``; can also be started by hand to join a fleet whose world runs
 elsewhere: give the scenario, the vehicle id, and the world's endpoint and run id (or put them in the
-scenario's ``[zenoh]`` section as ``connect`` and ``run_id``). The run's secret, if any, is read from
+scenario's ``[zenoh]`` section as ``endpoint`` and ``run_id``). The run's secret, if any, is read from
 the ``AUVFLEET_SECRET`` environment variable, never from the command line.
 """
 from __future__ import annotations
@@ -36,10 +36,10 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {args.scenario}: vehicles: no vehicle with id {args.id} (have {scenario.ids})",
               file=sys.stderr)
         return 2
-    endpoint = args.endpoint or getattr(scenario.zenoh, "connect", "") or None
-    run_id = args.run_id or getattr(scenario.zenoh, "run_id", "") or None
+    endpoint = args.endpoint or scenario.zenoh.endpoint or None
+    run_id = args.run_id or scenario.zenoh.run_id or None
     if not endpoint or not run_id:
-        print("error: need --endpoint and --run-id (or [zenoh] connect and run_id in the scenario)",
+        print("error: need --endpoint and --run-id (or [zenoh] endpoint and run_id in the scenario)",
               file=sys.stderr)
         return 2
     from vehicle.node import VehicleNode
