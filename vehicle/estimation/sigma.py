@@ -10,6 +10,7 @@ from __future__ import annotations
 from typing import Callable, Sequence
 
 import numpy as np
+from filterpy.kalman import MerweScaledSigmaPoints
 
 
 def wrap_angle(a: np.ndarray) -> np.ndarray:
@@ -59,3 +60,19 @@ def unscented_transform(sigmas: np.ndarray, Wm: np.ndarray, Wc: np.ndarray,
 def cross_covariance(dx: np.ndarray, dz: np.ndarray, Wc: np.ndarray) -> np.ndarray:
     """``sum_i Wc_i dx_i dz_i^T`` for residual stacks dx (2n+1, n), dz (2n+1, m)."""
     return (dx.T * Wc) @ dz
+
+
+class BatchedMerweSigmaPoints(MerweScaledSigmaPoints):
+    """filterpy's van der Merwe scaled sigma points (same weights, same square root, same order),
+    with the 2n points formed in one vectorized ``subtract`` call instead of a Python loop."""
+
+    def sigma_points(self, x, P):
+        n = self.n
+        x = np.asarray(x, dtype=float).reshape(n)
+        lambda_ = self.alpha ** 2 * (n + self.kappa) - n
+        U = self.sqrt((lambda_ + n) * np.atleast_2d(P))
+        sigmas = np.empty((2 * n + 1, n))
+        sigmas[0] = x
+        sigmas[1:n + 1] = self.subtract(x[None, :], -U)
+        sigmas[n + 1:] = self.subtract(x[None, :], U)
+        return sigmas

@@ -21,12 +21,11 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from filterpy.kalman import MerweScaledSigmaPoints
 
 from config.fields import param
 from vehicle.dynamics import AUVParams, derivative
 from vehicle.estimation.psd import ensure_pd, symmetrize
-from vehicle.estimation.sigma import AngleAware, cross_covariance, unscented_transform
+from vehicle.estimation.sigma import AngleAware, BatchedMerweSigmaPoints, cross_covariance, unscented_transform
 from vehicle.integrator import rk4_step
 from vehicle.state import ANGLE_STATES, N_STATES, STATE_NAMES
 
@@ -78,7 +77,7 @@ class UKFParams:
     R: tuple = param(_R_DEFAULT, "channel units^2", "Table 2, 1.4; noise_consistent_QR",
                      "measurement-noise variance per channel (12) or 12x12")
     P0: tuple = param(_P0_DEFAULT, "state units^2", "Table 2, 1.2", "initial covariance: 12 variances or 12x12")
-    substeps: int = param(2, "-", "design choice", "RK4 sub-steps per sample in the time update")
+    substeps: int = param(1, "-", "design choice", "RK4 sub-steps per sample in the time update (one 0.2 s RK4 step: the plant is smooth on that scale; the truth plant uses clock.plant_dt_s)")
     eig_floor: float = param(1e-12, "-", "design choice",
                              "eigenvalue floor of a repaired covariance, relative to its largest eigenvalue")
 
@@ -134,8 +133,8 @@ class SPUKF:
         self.plant_params = plant_params
         self.dt = float(dt)
         self._angles = AngleAware(ANGLE_STATES)
-        self.points = MerweScaledSigmaPoints(N_STATES, alpha=params.alpha, beta=params.beta,
-                                             kappa=params.kappa, subtract=self._angles.residual)
+        self.points = BatchedMerweSigmaPoints(N_STATES, alpha=params.alpha, beta=params.beta,
+                                              kappa=params.kappa, subtract=self._angles.residual)
         self.Wm, self.Wc = self.points.Wm, self.points.Wc
         self.Q = params.matrix("Q")
         self.R = params.matrix("R")
