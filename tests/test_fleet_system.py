@@ -39,3 +39,17 @@ def test_different_seed_gives_a_different_run(short_sim1, tmp_path):
     run_inprocess(short_sim1.with_seed(2), tmp_path / "s2")
     a, b = trajectories(tmp_path / "s1"), trajectories(tmp_path / "s2")
     assert max_difference(a, b) > 1e-3
+
+
+def test_real_time_mode_is_paced_and_gives_the_lockstep_result(short_sim1, tmp_path):
+    sc = short_sim1.replace_block("world", t_max_s=20.0)
+    paced = sc.replace_block("clock", mode="realtime", time_warp=8.0)
+    progress = []
+    rec = launch(paced, tmp_path / "rt", quiet=True, inherit_signals=False,
+                 on_event=lambda ev, _s: progress.append(ev) if ev.get("event") == "progress" else None)
+    assert rec["status"] == "completed", rec
+    wall = progress[-1]["wall"]
+    assert wall >= 19.0 / 8.0                         # tick 19 may not start before 19 s / 8
+    assert progress[-1]["rtf"] <= 8.5
+    run_inprocess(sc, tmp_path / "lockstep")
+    assert max_difference(trajectories(tmp_path / "rt"), trajectories(tmp_path / "lockstep")) <= 1e-9
