@@ -7,6 +7,7 @@ has exactly one thread that decodes and acts on mail, in arrival order.
 from __future__ import annotations
 
 import queue
+import signal
 import time
 from dataclasses import dataclass
 
@@ -75,3 +76,11 @@ def wait_matching(publishers, timeout_s: float) -> bool:
             return True
         time.sleep(0.005)
     return all(p.matching_status.matching for p in publishers)
+
+
+def signals_to_mail(mailbox: Mailbox) -> None:
+    """SIGTERM and SIGINT become ``signal`` mail, so the shell's one thread shuts down in order."""
+    def on_signal(signum, _frame):
+        mailbox.post("signal", signal.Signals(signum).name)
+    signal.signal(signal.SIGTERM, on_signal)
+    signal.signal(signal.SIGINT, on_signal)

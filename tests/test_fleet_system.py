@@ -53,3 +53,27 @@ def test_real_time_mode_is_paced_and_gives_the_lockstep_result(short_sim1, tmp_p
     assert progress[-1]["rtf"] <= 8.5
     run_inprocess(sc, tmp_path / "lockstep")
     assert max_difference(trajectories(tmp_path / "rt"), trajectories(tmp_path / "lockstep")) <= 1e-9
+
+
+def test_ctrl_c_stops_the_whole_fleet_cleanly(tmp_path):
+    import signal
+    import subprocess
+    import sys
+    out = tmp_path / "run"
+    proc = subprocess.Popen([sys.executable, "-m", "world.cli", "run", "sim1", "--out", str(out)],
+                            stderr=subprocess.PIPE, text=True)
+    try:
+        for line in proc.stderr:                 # wait for the first progress line
+            if line.startswith("t ="):
+                break
+        proc.send_signal(signal.SIGINT)
+        rest = proc.communicate(timeout=30)[1]
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 130, rest
+    rec = json.loads((out / "run.json").read_text())
+    assert rec["status"].startswith("interrupted")
+    assert all(code is not None for code in rec["exit_codes"].values())   # nobody left running
+    logs = trajectories(out)
+    assert sorted(logs) == [0, 1, 2, 3] and all(len(v["t"]) > 0 for v in logs.values())

@@ -9,42 +9,28 @@ from __future__ import annotations
 
 import argparse
 import sys
-from pathlib import Path
 
 from comms.auth import secret_from_env
-from config.schema import ConfigError
-from config.scenario import load_scenario
+from config.process_args import add_common, resolve
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m vehicle", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--scenario", required=True, type=Path, help="scenario TOML")
+    add_common(ap, "the world's zenoh endpoint")
     ap.add_argument("--id", required=True, type=int, help="vehicle id in the scenario")
-    ap.add_argument("--run-dir", required=True, type=Path, help="run folder (log: RUN_DIR/logs/vehicle-ID.msgpack)")
-    ap.add_argument("--endpoint", default=None, help="the world's zenoh endpoint (default: [zenoh] connect)")
-    ap.add_argument("--run-id", default=None, help="run id of the fleet (default: [zenoh] run_id)")
-    ap.add_argument("--seed", type=int, default=None, help="override the scenario's seed")
     ap.add_argument("--connect-timeout", type=float, default=20.0, help="seconds to keep trying the world")
     args = ap.parse_args(argv)
-    try:
-        scenario = load_scenario(args.scenario, seed=args.seed)
-    except ConfigError as exc:
-        print(f"error: {exc}", file=sys.stderr)
+    setup = resolve(args)
+    if setup is None:
         return 2
-    if args.id not in scenario.ids:
-        print(f"error: {args.scenario}: vehicles: no vehicle with id {args.id} (have {scenario.ids})",
-              file=sys.stderr)
-        return 2
-    endpoint = args.endpoint or scenario.zenoh.endpoint or None
-    run_id = args.run_id or scenario.zenoh.run_id or None
-    if not endpoint or not run_id:
-        print("error: need --endpoint and --run-id (or [zenoh] endpoint and run_id in the scenario)",
-              file=sys.stderr)
+    if args.id not in setup.scenario.ids:
+        print(f"error: {args.scenario}: vehicles: no vehicle with id {args.id} "
+              f"(have {setup.scenario.ids})", file=sys.stderr)
         return 2
     from vehicle.node import VehicleNode
-    node = VehicleNode(scenario, args.id, endpoint=endpoint, run_id=run_id, run_dir=args.run_dir,
-                       secret=secret_from_env(), connect_s=args.connect_timeout)
+    node = VehicleNode(setup.scenario, args.id, endpoint=setup.endpoint, run_id=setup.run_id,
+                       run_dir=args.run_dir, secret=secret_from_env(), connect_s=args.connect_timeout)
     return node.run()
 
 

@@ -15,7 +15,6 @@ world died), or on SIGTERM/SIGINT; its log is flushed on every exit path.
 """
 from __future__ import annotations
 
-import signal
 import sys
 import time
 from pathlib import Path
@@ -23,7 +22,7 @@ from pathlib import Path
 from comms import keys
 from comms.inbox import Inbox
 from comms.messages import Ack, Truth, encode
-from comms.session import Mailbox, declare_publisher, open_session, wait_matching
+from comms.session import Mailbox, declare_publisher, signals_to_mail, open_session, wait_matching
 from comms.zenoh_config import build_config
 from vehicle.agent import VehicleAgent
 from world.core import obstacles_from_sensing
@@ -148,10 +147,7 @@ class VehicleNode:
 
     # -- main loop ---------------------------------------------------------------------------
     def run(self) -> int:
-        def on_signal(signum, _frame):
-            self.mail.post("signal", signal.Signals(signum).name)
-        signal.signal(signal.SIGTERM, on_signal)
-        signal.signal(signal.SIGINT, on_signal)
+        signals_to_mail(self.mail)
         try:
             conf = build_config(self.sc.zenoh, role="client", endpoint=self.endpoint, run_id=self.run_id)
             with open_session(conf, retry_s=self.connect_s) as session:

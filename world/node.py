@@ -10,7 +10,6 @@ Progress goes to stdout as one JSON object per line (read by the launcher).
 from __future__ import annotations
 
 import json
-import signal
 import sys
 import time
 from pathlib import Path
@@ -20,7 +19,7 @@ import numpy as np
 from comms import keys
 from comms.inbox import Inbox
 from comms.messages import encode
-from comms.session import Mailbox, declare_publisher, wait_matching
+from comms.session import Mailbox, declare_publisher, signals_to_mail, wait_matching
 from comms.zenoh_config import build_config
 from world.clock import Pacer
 from world.core import WorldCore
@@ -157,10 +156,7 @@ class WorldNode:
                 return core.stop_reason or "done"
 
     def run(self) -> int:
-        def on_signal(signum, _frame):
-            self.mail.post("signal", signal.Signals(signum).name)
-        signal.signal(signal.SIGTERM, on_signal)
-        signal.signal(signal.SIGINT, on_signal)
+        signals_to_mail(self.mail)
         code, reason = 0, "?"
         try:
             conf = build_config(self.sc.zenoh, role="router", endpoint=self.endpoint, run_id=self.run_id)
