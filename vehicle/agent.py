@@ -211,6 +211,16 @@ class VehicleAgent:
     def truth(self) -> np.ndarray:
         return self.x.copy()
 
+    def telemetry(self) -> dict[str, float]:
+        """A few health figures of this vehicle, for the world's log (not part of the protocol)."""
+        P = self.ukf.P
+        c = self.counts
+        return {"speed": float(self.ukf.x[S.U]), "pos_sigma": float(math.sqrt(P[S.X, S.X] + P[S.Y, S.Y])),
+                "peers": float(len(self.peers.beliefs)), "rx": float(c["rx"]),
+                "rx_delivered": float(c["rx_delivered"]), "tx": float(c["tx"]),
+                "gated": float(np.sum(self.ukf.counts.get("gated", 0))),
+                "ukf_repairs": float(getattr(self.ukf, "repairs", 0))}
+
     def finish(self) -> None:
         self.log("end", t=self.t, x=self.x, counts=self.counts,
                  ukf_counts=dict(getattr(self.ukf, "counts", {})),

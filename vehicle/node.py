@@ -21,7 +21,7 @@ from pathlib import Path
 
 from comms import keys
 from comms.inbox import Inbox
-from comms.messages import Ack, Truth, encode
+from comms.messages import Ack, Telemetry, Truth, encode
 from comms.session import Mailbox, declare_publisher, signals_to_mail, open_session, wait_matching
 from comms.zenoh_config import build_config
 from vehicle.agent import VehicleAgent
@@ -49,6 +49,7 @@ class VehicleNode:
         self.estimates: dict[int, dict[int, object]] = {}   # sender -> seq -> Estimate
         self.heard_upto: dict[int, int] = {}                 # sender -> last seq heard
         self.next_k = 0
+        self.telemetry_every = 10   # ticks
         self.exit_reason: str | None = None
         self.exit_code = 0
 
@@ -66,6 +67,7 @@ class VehicleNode:
         self.pub_est = declare_publisher(session, keys.estimate(self.id))
         self.pub_truth = declare_publisher(session, keys.truth(self.id))
         self.pub_ack = declare_publisher(session, keys.ack(self.id))
+        self.pub_tel = session.declare_publisher(keys.telemetry(self.id))   # best effort, not lockstep
         pubs = [self.pub_truth, self.pub_ack] + ([self.pub_est] if len(self.sc.ids) > 1 else [])
         if not wait_matching(pubs, self.ready_s):
             raise RuntimeError("world/peers did not subscribe in time")
@@ -141,6 +143,9 @@ class VehicleNode:
         self.pub_truth.put(encode(Truth(sender=self.id, k=tick.k, t=agent.t,
                                         x=tuple(float(v) for v in agent.truth)), self.secret))
         self.pub_ack.put(encode(Ack(sender=self.id, k=tick.k, sent=agent.seq, status="ok"), self.secret))
+        if tick.k % self.telemetry_every == 0:
+            self.pub_tel.put(encode(Telemetry(sender=self.id, k=tick.k, t=agent.t, fields=agent.telemetry()),
+                                    self.secret))
         self.next_k = tick.k + 1
         for k in [k for k in self.sensing if k < self.next_k]:
             del self.sensing[k]

@@ -59,6 +59,7 @@ class WorldNode:
         self.subs = [
             session.declare_subscriber(keys.ACK_ALL, cb("ack")),
             session.declare_subscriber(keys.TRUTH_ALL, cb("truth")),
+            session.declare_subscriber(keys.TELEMETRY_ALL, cb("telemetry")),
             session.liveliness().declare_subscriber(keys.alive("vehicle", 0).rsplit("/", 1)[0] + "/*",
                                                     cb("alive"), history=True),
         ]
@@ -93,6 +94,8 @@ class WorldNode:
                 self.done_acks.add(msg.sender)
             elif msg.k == self.core.k:
                 self.results.setdefault(msg.sender, {})["sent"] = msg.sent
+        elif mail.tag == "telemetry":
+            self.log.write("telemetry", vehicle=msg.sender, k=msg.k, t=msg.t, **{"fields": msg.fields})
         elif mail.tag == "truth" and msg.k == self.core.k:
             self.results.setdefault(msg.sender, {})["x"] = np.asarray(msg.x, float)
 
