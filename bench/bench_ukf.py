@@ -86,7 +86,7 @@ def bench(steps: int = 100, repeat: int = 5) -> list[tuple[str, float]]:
 def main() -> int:
     rows = bench()
     ref = rows[0][1]
-    print("| filter step (predict + update), 12 states, 25 sigma points, RK4 x2 | ms per step | ratio |")
+    print(f"| filter step (predict + update), 12 states, 25 sigma points, RK4 x{UKFParams().substeps} | ms per step | ratio |")
     print("|---|---|---|")
     for name, ms in rows:
         print(f"| {name} | {ms:.3f} | {ms / ref:.1f}x |")
