@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from config.seeding import rng
+from guidance_params import unit_test_params
 from vehicle.guidance.lattice import lattice_forces, lattice_potential
 from vehicle.guidance.params import GuidanceParams
 from vehicle.guidance.potentials import (obstacle_force, obstacle_magnitude, obstacle_potential,
@@ -14,7 +15,7 @@ from vehicle.guidance.potentials import (obstacle_force, obstacle_magnitude, obs
                                          waypoint_potential)
 from world.obstacles import Circle, Ellipse, Rectangle
 
-P = GuidanceParams()
+P = unit_test_params()  # explicit gains, see tests/guidance_params.py
 H = 1e-5  # central-difference step (m)
 
 

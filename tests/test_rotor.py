@@ -7,6 +7,7 @@ import dataclasses
 import numpy as np
 import pytest
 
+from guidance_params import unit_test_params
 from vehicle.guidance.field import total_force_batch
 from vehicle.guidance.ideal_point import IdealPointParams, simulate_fleets
 from vehicle.guidance.params import GuidanceParams
@@ -14,7 +15,7 @@ from vehicle.guidance.potentials import obstacle_magnitude
 from vehicle.guidance.rotor import rotor_force
 from world.obstacles import Circle, Ellipse, Rectangle, pack_obstacles
 
-P = GuidanceParams()
+P = unit_test_params()  # explicit gains, see tests/guidance_params.py
 NO_ROTOR = dataclasses.replace(P, A_r=0.0)
 WP = np.array([100.0, 0.0])
 

@@ -38,6 +38,8 @@ from vehicle.guidance.params import GuidanceParams
 
 # numerical slack of the admissibility test (speeds in m/s, angles in rad)
 ADMISSIBLE_TOL = 1e-9
+# smallest |V| (m/s) that is scaled radially onto the inner circle; below it V is replaced by rho_lo e_par
+MIN_SCALABLE = 1e-150
 
 
 @dataclass(frozen=True)
@@ -148,9 +150,10 @@ def clamp_force(f_par, f_perp, u_prev, r_prev, params: GuidanceParams, return_in
     vp_b = np.maximum(vp, env.rho_lo)
     vq_b = sq * np.minimum(np.abs(vq), np.sqrt(np.maximum(env.rho_hi ** 2 - vp_b ** 2, 0.0)))
     # inner violation (only possible with u_min or rounding): radial scaling up to rho_lo
-    scale = env.rho_lo / np.where(rho > 0.0, rho, 1.0)
-    vp_s = np.where(rho > 0.0, vp * scale, env.rho_lo)
-    vq_s = np.where(rho > 0.0, vq * scale, 0.0)
+    tiny = rho > MIN_SCALABLE  # a subnormal |V| would overflow the scale (inf * 0 = nan)
+    scale = env.rho_lo / np.where(tiny, rho, 1.0)
+    vp_s = np.where(tiny, vp * scale, env.rho_lo)
+    vq_s = np.where(tiny, vq * scale, 0.0)
     radial = too_fast | too_slow
     vp = np.where(too_fast & accel, vp_a, np.where(too_fast, vp_b, np.where(too_slow & accel, vp_s,
                                                                               np.where(too_slow, vp_b, vp))))
@@ -215,27 +218,53 @@ def command_from_clamped(f_par, f_perp, u_prev, psi_prev, r_prev, params: Guidan
     return udot_c, u_c, r_c, psi_c
 
 
-def turn_around(f_par, f_perp, u_prev, params: GuidanceParams):
+def turn_around(f_par, f_perp, u_prev, params: GuidanceParams, r_prev=0.0):
     """An AUV cannot back up (our addition to sec. 5.4): a force behind the beam (f_par < 0) of at
     least ``turn_force_min`` is read as "turn around": the lateral part becomes |f| on the side of
     f_perp (starboard on an exact tie) and the surge part drives the speed towards ``turn_speed``,
     at which the rudder can turn the vehicle. Smaller or forward forces pass unchanged (a vehicle
-    parked at its vertex stays parked)."""
+    parked at its vertex stays parked).
+
+    The decision and |f| use the potential force only: the viscous term -damping * v (field.py)
+    always points astern and would otherwise make every moving vehicle turn round; it is added
+    back here as +damping * u along e_par (v ~ u e_par) and kept in the returned surge part.
+    The side is that of f_perp, except when the force is nearly dead astern (|f_perp| below
+    ``turn_side_keep`` |f|): then the vehicle keeps turning the way it already turns (sign of
+    r_prev), so that noise on f_perp does not flip the rudder at every sample."""
     f_par = np.asarray(f_par, dtype=float)
     f_perp = np.asarray(f_perp, dtype=float)
-    mag = np.hypot(f_par, f_perp)
-    behind = (f_par < 0.0) & (mag >= params.turn_force_min)
+    u = np.maximum(np.asarray(u_prev, dtype=float), 0.0)
+    f_pot = f_par + params.damping * u
+    mag = np.hypot(f_pot, f_perp)
+    behind = (f_pot < 0.0) & (mag >= params.turn_force_min)
     side = np.where(f_perp < 0.0, -1.0, 1.0)
-    drive = np.clip((params.turn_speed - np.maximum(np.asarray(u_prev, dtype=float), 0.0)) / params.T,
-                    -params.udot_max, params.udot_max)
+    r = np.asarray(r_prev, dtype=float)
+    keep = (np.abs(f_perp) < params.turn_side_keep * mag) & (r != 0.0)
+    side = np.where(keep, np.sign(r), side)
+    drive = np.clip((params.turn_speed - u) / params.T, -params.udot_max, params.udot_max)
     return np.where(behind, drive, f_par), np.where(behind, side * mag, f_perp)
+
+
+def park(f_par, f_perp, u_prev, params: GuidanceParams):
+    """Parking (our addition, sec. 6.1 "the AUVs have parked"): when the potential force (f without
+    the viscous term, see :func:`turn_around`) is weaker than ``park_force``, the vehicle is where
+    the field wants it up to what it could correct at low speed; it brakes (at most udot_max) and
+    holds no lateral demand, instead of creeping and turning on its 16 m circle around the spot."""
+    f_par = np.asarray(f_par, dtype=float)
+    f_perp = np.asarray(f_perp, dtype=float)
+    u = np.maximum(np.asarray(u_prev, dtype=float), 0.0)
+    weak = np.hypot(f_par + params.damping * u, f_perp) < params.park_force
+    brake = -np.minimum(u / params.T, params.udot_max)
+    return np.where(weak, brake, f_par), np.where(weak, 0.0, f_perp)
 
 
 def condition(f, u_prev: float, psi_prev: float, r_prev: float, params: GuidanceParams) -> Command:
     """Clamp the global-frame force f (2,) (from total_force) and form c = [udot_c u_c r_c psi_c]."""
     f_par, f_perp = heading_frame(np.asarray(f, dtype=float).reshape(2), psi_prev)
+    if params.park_force > 0:
+        f_par, f_perp = park(f_par, f_perp, u_prev, params)
     if params.turn_speed > 0:
-        f_par, f_perp = turn_around(f_par, f_perp, u_prev, params)
+        f_par, f_perp = turn_around(f_par, f_perp, u_prev, params, r_prev)
     f_par, f_perp = clamp_force(f_par, f_perp, u_prev, r_prev, params)
     udot_c, u_c, r_c, psi_c = command_from_clamped(f_par, f_perp, u_prev, psi_prev, r_prev, params)
     return Command(udot_c=float(udot_c), u_c=float(u_c), r_c=float(r_c), psi_c=float(psi_c))

@@ -40,6 +40,30 @@ class ForceParts:
                 for k in ("obstacles", "rotor", "waypoint", "vertices", "peers", "damping")}
 
 
+def waypoint_reference(positions, peer_positions, params: GuidanceParams, peer_valid=None):
+    """Point at which the way-point term is evaluated (N, 2) (our change to eq. 21, second term).
+
+    The centroid of the vehicle and of the peers it believes within ``waypoint_group_radius`` of
+    itself; the vehicle's own position when that radius is 0 (the chapter) or no peer is that close.
+    Evaluated per vehicle, the way-point attraction converges every member onto one point and
+    squeezes the formation by about A_p f, which the lattice resists only by deforming; evaluated
+    at the group's centroid it is a common force on the group, so the lattice keeps its shape while
+    the group decelerates onto the way-point.
+    """
+    x = np.asarray(positions, dtype=float)
+    R = params.waypoint_group_radius
+    peers = np.asarray(peer_positions, dtype=float)
+    if R <= 0.0 or peers.size == 0:
+        return x
+    ok = np.all(np.isfinite(peers), axis=-1)
+    if peer_valid is not None:
+        ok = ok & np.asarray(peer_valid, dtype=bool)
+    safe = np.where(ok[..., None], peers, 0.0)
+    near = ok & (np.linalg.norm(safe - x[..., None, :], axis=-1) <= R)
+    w = near.astype(float)
+    return (x + np.einsum("...m,...mk->...k", w, safe)) / (1.0 + w.sum(axis=-1))[..., None]
+
+
 def total_force_batch(positions, velocities, waypoint, obstacles: Iterable[Obstacle] | PackedObstacles,
                       peer_positions, params: GuidanceParams, peer_valid=None):
     """f for N vehicles at once: positions, velocities (N, 2); peer_positions (N, M, 2).
@@ -59,9 +83,10 @@ def total_force_batch(positions, velocities, waypoint, obstacles: Iterable[Obsta
         a_rot = rotor_forces(x, v, waypoint, d, n, packed.centers, params).sum(axis=-2)
     else:
         a_obs, a_rot = zeros, zeros
-    a_wp = zeros if waypoint is None else waypoint_force(x, np.asarray(waypoint, dtype=float),
-                                                         params.A_p, params.A_0)
     peers = np.asarray(peer_positions, dtype=float)
+    x_ref = waypoint_reference(x, peers, params, peer_valid)
+    a_wp = zeros if waypoint is None else waypoint_force(x_ref, np.asarray(waypoint, dtype=float),
+                                                         params.A_p, params.A_0)
     if peers.size:
         a_vert, a_peer = lattice_forces(x, peers, params, peer_valid)
     else:

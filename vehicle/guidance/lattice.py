@@ -3,7 +3,7 @@
 Around every peer j (its position as estimated by this vehicle) the four vertices
 ``x_j + f (+-1, 0)`` and ``x_j + f (0, +-1)`` lie in the global frame; each attracts with the
 cell-vertex term (eq. 11). Every peer is also a circle obstacle of radius ``safety_radius``
-(repelling with the obstacle term, eq. 6), which masks the vertices that are already occupied.
+(repelling with the obstacle term, eq. 6, range scale ``A_peer``), which masks the vertices that are already occupied.
 """
 from __future__ import annotations
 
@@ -45,7 +45,7 @@ def lattice_forces(position, peer_positions, params: GuidanceParams, peer_valid=
     a_c = vertex_force(x[..., None, None, :], verts, params.A_c, params.d_c)  # eq. 21, vertices
     a_c = np.where(ok[..., None, None], a_c, 0.0).sum(axis=(-3, -2))
     d, n = circle_distance_normal(x[..., None, :], peers_safe, params.safety_radius)  # eqs. 46-47
-    a_o = obstacle_force(d, n, params.A_plus, params.obstacle_saturation)  # eq. 21, obstacles
+    a_o = obstacle_force(d, n, params.A_peer, params.obstacle_saturation)  # eq. 21, obstacles
     a_o = np.where(ok[..., None], a_o, 0.0).sum(axis=-2)
     return a_c, a_o
 
@@ -60,7 +60,7 @@ def lattice_potential(position, peer_positions, params: GuidanceParams, peer_val
     dv = np.linalg.norm(x[..., None, None, :] - verts, axis=-1)
     p_c = np.where(ok[..., None], vertex_potential(dv, params.A_c, params.d_c), 0.0).sum(axis=(-2, -1))
     d, _ = circle_distance_normal(x[..., None, :], peers_safe, params.safety_radius)
-    p_o = np.where(ok, obstacle_potential(d, params.A_plus, params.obstacle_saturation), 0.0).sum(axis=-1)
+    p_o = np.where(ok, obstacle_potential(d, params.A_peer, params.obstacle_saturation), 0.0).sum(axis=-1)
     return p_c + p_o
 
 

@@ -17,24 +17,28 @@ class GuidanceParams:
     """Gains of the potential field, formation cell, command envelope and guidance sample time."""
 
     # --- obstacles, eqs. 6-7 ---
-    A_plus: float = param(7.5, "m", "ours (eq. 6-7, A^+)",
-                          "obstacle range scale: a_o(d) = A+/d^2 exp(A+/d); balances A_0 at ~12 m")
+    A_plus: float = param(35.0, "m", "ours (eq. 6-7, A^+; sims 1-2)",
+                          "obstacle range scale: a_o(d) = A+/d^2 exp(A+/d); balances A_0 at ~25 m (braking distance and ~20 m turning radius of the AUV)")
     obstacle_saturation: float = param(1.0, "m/s^2", "ours (SEED-NOTES: eqs. 6-7 overflow)",
                                        "cap on obstacle and rotor force magnitudes; below the distance"
                                        " where it is reached (and inside) the potential is linear")
     # --- way-point, eqs. 8-10 ---
     A_p: float = param(0.005, "1/s^2", "ours (eq. 8, A_p^-)",
                        "proportional way-point attraction inside d_0 = A_0/A_p")
-    A_0: float = param(0.1, "m/s^2", "ours (eq. 8, A_0^-)",
+    A_0: float = param(0.225, "m/s^2", "ours (eq. 8, A_0^-; cruise A_0/damping = 1.5 m/s)",
                        "constant way-point attraction beyond d_0 (magnitude min(A_p d, A_0))")
+    waypoint_group_radius: float = param(60.0, "m", "ours (eq. 21, second term, evaluated at a centroid; 2 f)",
+                                         "the way-point term is evaluated at the centroid of the vehicle "
+                                         "and the peers within this radius (a common force on the group, "
+                                         "no squeeze of the lattice); 0 = at the vehicle (the chapter)")
     # --- cell vertices, eqs. 11-16 ---
-    A_c: float = param(0.2, "m/s^2", "ours (eq. 11, A_c^-)",
+    A_c: float = param(0.06, "m/s^2", "ours (eq. 11, A_c^-; stiffness within the AUV's lateral authority)",
                        "peak vertex attraction, reached at d = d_c (formation keeping beats A_0)")
     d_c: float = param(10.0, "m", "ours (eq. 11, d_c)",
                        "distance of peak vertex attraction; <= f/3 keeps neighbouring cells from "
                        "pulling a settled square together; sets the capture range (~3 d_c)")
     # --- rotor, eqs. 25-29 ---
-    A_r: float = param(10.0, "m", "ours (eq. 26, A^(r))",
+    A_r: float = param(35.0, "m", "ours (eq. 26, A^(r); = A_plus)",
                        "rotor range scale: a_r(d) = A_r/d^2 exp(A_r/d), tangential to obstacles;"
                        " 0 turns the rotor off")
     rotor_align_tol: float = param(1e-6, "1", "ours (eq. 29, case r_i = 1)",
@@ -45,38 +49,48 @@ class GuidanceParams:
                                  "'position' (side of the centre line, then velocity) or 'velocity' "
                                  "(velocity first, as printed)")
     # --- dissipation, sec. 2.1 ---
-    damping: float = param(0.0, "1/s", "ours (sec. 2.1: the chapter relies on lag for dissipation)",
+    damping: float = param(0.15, "1/s", "ours (sec. 2.1: the chapter relies on lag for dissipation)",
                            "viscous term -damping * v added to f; the guidance's velocity command is a "
                            "double integrator of f, which lag alone does not damp. 0 = the chapter's field")
     # --- formation, sec. 3 ---
     f: float = param(30.0, "m", "ours (sec. 3, f)", "square-cell size: vertices at x_j + f (+-1, 0), x_j + f (0, +-1)")
+    A_peer: float = param(7.5, "m", "ours (sec. 3: peers are obstacles, eq. 6-7 form)",
+                          "range scale of the peers' safety-disc repulsion; separate from A_plus so that "
+                          "a long obstacle stand-off does not push a settled lattice apart")
     safety_radius: float = param(10.0, "m", "ours (sec. 2, O_j^(ag))",
                                  "radius of the safety disc around each peer (a circle obstacle, "
-                                 "gain A_plus); large enough to break two points sharing a vertex")
+                                 "gain A_peer); large enough to break two points sharing a vertex")
     # --- command envelope, sec. 5.4 ---
     u_max: float = param(1.8, "m/s", "ours (propeller limit 1.88 m/s)", "maximum commanded speed (eq. 85)")
     udot_max: float = param(0.15, "m/s^2", "ours", "maximum commanded surge acceleration (eq. 86)")
     r_max: float = param(0.08, "rad/s", "ours (~19 m turning radius at 1.5 m/s)",
                          "maximum commanded yaw rate (eq. 87)")
-    rdot_max: float = param(0.04, "rad/s^2", "ours", "maximum commanded yaw acceleration (eq. 88)")
-    u_min: float = param(0.3, "m/s", "ours (not in the chapter)",
+    rdot_max: float = param(0.4, "rad/s^2", "ours (r_prev is the measured rate, see docs/guidance.md)", "maximum commanded yaw acceleration (eq. 88)")
+    u_min: float = param(0.0, "m/s", "ours (not in the chapter; 0 = eqs. 85-88)",
                          "minimum commanded speed, approached at udot_max, so that the vehicle can "
                          "always turn; 0 gives the chapter's set (85-88) exactly")
-    turn_speed: float = param(0.0, "m/s", "ours (not in the chapter; an AUV cannot back up)",
+    turn_speed: float = param(0.3, "m/s", "ours (not in the chapter; an AUV cannot back up)",
                               "a force behind the beam turns the vehicle around at this speed; 0 = off "
                               "(the chapter's point-mass reading)")
-    turn_force_min: float = param(0.03, "m/s^2", "ours",
+    turn_force_min: float = param(0.15, "m/s^2", "ours",
                                   "smallest backward force that triggers a turn-around")
+    park_force: float = param(0.1, "m/s^2", "ours (sec. 6.1: the AUVs park in formation)",
+                              "below this potential force the vehicle brakes to a stop and holds no "
+                              "lateral demand; 0 = off")
+    turn_side_keep: float = param(0.3, "1", "ours",
+                                  "a turn-around keeps the current turning side (sign of r) while the "
+                                  "force is within asin(turn_side_keep) of dead astern")
     T: float = param(0.2, "s", "ours", "guidance sample time")
 
     def __post_init__(self) -> None:
-        positive = ("A_plus", "obstacle_saturation", "A_p", "A_0", "A_c", "d_c", "f",
+        positive = ("A_plus", "A_peer", "obstacle_saturation", "A_p", "A_0", "A_c", "d_c", "f",
                     "u_max", "udot_max", "r_max", "rdot_max", "T")
         for name in positive:
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and value > 0 and value < float("inf")):
                 raise ValueError(f"GuidanceParams.{name} must be a positive finite number, got {value!r}")
-        for name in ("A_r", "safety_radius", "u_min", "rotor_align_tol"):
+        for name in ("A_r", "safety_radius", "u_min", "rotor_align_tol", "damping", "turn_speed",
+                     "turn_force_min", "turn_side_keep", "waypoint_group_radius", "park_force"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and 0 <= value < float("inf")):
                 raise ValueError(f"GuidanceParams.{name} must be a non-negative finite number, got {value!r}")
