@@ -50,3 +50,13 @@ def test_vehicle_process_refuses_a_bad_scenario_too(tmp_path):
                            "--run-id", "x"], capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2 and "world.nope" in proc.stderr
     assert not (tmp_path / "r").exists()
+
+
+def test_a_run_folder_with_logs_is_not_reused(tmp_path):
+    out = tmp_path / "run"
+    (out / "logs").mkdir(parents=True)
+    (out / "logs" / "world.msgpack").write_bytes(b"")
+    proc = subprocess.run([sys.executable, "-m", "world.cli", "run", "sim1", "--out", str(out)],
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2 and "already holds a run" in proc.stderr, proc.stderr
+    assert sorted(p.name for p in (out / "logs").iterdir()) == ["world.msgpack"]

@@ -31,10 +31,10 @@ def test_sim1_safe_and_in_region(sim1):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="issue 7 open: after parking, seed 1 does not hold the lattice "
-                                        "within 0.15 f over the final 60 s (measured 0.57 f)")
-def test_sim1_formation_settles(sim1):
+def test_sim1_formation_forms_and_settles_at_the_waypoint(sim1):
+    assert sim1["run"]["stop_reason"] == "settled", sim1["run"]
     assert sim1["success"]["sim1"]["formation_final_below_0.15"], sim1["scalars"]["formation_error_final"]
+    assert sim1["scalars"]["success_sim1"]
 
 
 @pytest.mark.slow

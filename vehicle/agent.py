@@ -200,7 +200,7 @@ class VehicleAgent:
 
         xn = rk4_step(lambda x, u: derivative(x, u, self.plant), self.x, self.u_act, self.T,
                       substeps=self.plant_substeps)
-        self.x = self.proc.inject(xn, self.proc.sample(), self.T)
+        self.x = self.proc.apply(xn)
         self.ukf.predict(self.u_act)
         self.k_sample += 1
         self.t = self.k_sample * self.T

@@ -168,7 +168,16 @@ def default_run_dir(scenario, root: Path = Path("runs")) -> Path:
     return p
 
 
+class RunDirInUse(RuntimeError):
+    pass
+
+
 def prepare_run_dir(scenario, run_dir: Path, run_id: str, extra: dict | None = None) -> Path:
+    """Create the run folder and write the resolved scenario and run.json. A folder that already
+    holds logs is refused: logs are append-only, and two runs in one folder would mix."""
+    run_dir = Path(run_dir)
+    if any((run_dir / "logs").glob("*.msgpack")):
+        raise RunDirInUse(f"{run_dir}: already holds a run's logs; choose another --out or delete it")
     run_dir.mkdir(parents=True, exist_ok=True)
     (run_dir / "logs").mkdir(exist_ok=True)
     resolved = run_dir / "scenario.toml"

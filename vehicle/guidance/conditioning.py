@@ -253,7 +253,10 @@ def park(f_par, f_perp, u_prev, params: GuidanceParams):
     f_par = np.asarray(f_par, dtype=float)
     f_perp = np.asarray(f_perp, dtype=float)
     u = np.maximum(np.asarray(u_prev, dtype=float), 0.0)
-    weak = np.hypot(f_par + params.damping * u, f_perp) < params.park_force
+    # a vehicle already at rest stays parked until the pull is unpark_factor times stronger
+    # (hysteresis, so that residual formation forces do not start it creeping again)
+    threshold = np.where(u < params.rest_speed, params.park_force * params.unpark_factor, params.park_force)
+    weak = np.hypot(f_par + params.damping * u, f_perp) < threshold
     brake = -np.minimum(u / params.T, params.udot_max)
     return np.where(weak, brake, f_par), np.where(weak, 0.0, f_perp)
 

@@ -77,6 +77,10 @@ class GuidanceParams:
     park_force: float = param(0.1, "m/s^2", "ours (sec. 6.1: the AUVs park in formation)",
                               "below this potential force the vehicle brakes to a stop and holds no "
                               "lateral demand; 0 = off")
+    unpark_factor: float = param(3.0, "1", "ours",
+                                 "a vehicle at rest (slower than rest_speed) leaves its parking spot only "
+                                 "when the pull exceeds unpark_factor * park_force")
+    rest_speed: float = param(0.05, "m/s", "ours", "below this speed a vehicle counts as at rest (parked)")
     turn_side_keep: float = param(0.3, "1", "ours",
                                   "a turn-around keeps the current turning side (sign of r) while the "
                                   "force is within asin(turn_side_keep) of dead astern")
@@ -90,7 +94,8 @@ class GuidanceParams:
             if not (isinstance(value, (int, float)) and value > 0 and value < float("inf")):
                 raise ValueError(f"GuidanceParams.{name} must be a positive finite number, got {value!r}")
         for name in ("A_r", "safety_radius", "u_min", "rotor_align_tol", "damping", "turn_speed",
-                     "turn_force_min", "turn_side_keep", "waypoint_group_radius", "park_force"):
+                     "turn_force_min", "turn_side_keep", "waypoint_group_radius", "park_force",
+                     "unpark_factor", "rest_speed"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and 0 <= value < float("inf")):
                 raise ValueError(f"GuidanceParams.{name} must be a non-negative finite number, got {value!r}")

@@ -11,7 +11,10 @@ Decisions (see docs/estimation.md):
 - the sample ``w`` is a body-frame *acceleration* disturbance (m/s^2 and rad/s^2) held over one
   sample time: :func:`inject` adds ``w T`` to the velocity states after each plant step. Read as
   velocity jumps per sample, eq. 79 would be a 0.45 m/s surge jump every step. ``scale`` multiplies
-  the disturbance (default 1).
+  the disturbance.
+- the disturbance scales with dynamic pressure below ``speed_ref_mps`` (:meth:`ProcessNoise.apply`):
+  without this a vehicle at rest integrates the time-correlated acceleration and drifts 12-31 m and
+  40-140 deg in 100 s (measured), which no vehicle without thrusters could hold against.
 """
 from __future__ import annotations
 
@@ -48,6 +51,11 @@ class ProcessNoiseParams:
     scale: float = param(0.2, "-", "design choice (docs/estimation.md)",
                          "multiplies the disturbance; at 1 the surge disturbance beats the speed loop "
                          "and the vehicle reverses and strays 25 m in depth (0 switches it off)")
+    speed_ref_mps: float = param(1.5, "m/s", "ours (flow-induced forces scale with dynamic pressure)",
+                                 "the disturbance is eq. 79's at this speed and scales with (speed/speed_ref)^2 "
+                                 "below it (down to rest_fraction): a hull at rest in still water is not "
+                                 "buffeted like one at cruise; 0 = off (speed-independent)")
+    rest_fraction: float = param(0.02, "-", "ours", "disturbance scale left at rest (with speed_ref_mps > 0)")
     repair: str = param("keep_diagonal", "-", "design choice",
                         "'keep_diagonal' (Higham 2002, variances kept) or 'clip' (eigenvalue clipping)")
 
@@ -62,6 +70,8 @@ class ProcessNoiseParams:
         object.__setattr__(self, "rate_limits", tuple(float(v) for v in n))
         if not self.scale >= 0:
             raise ValueError("scale must be >= 0")
+        if not self.speed_ref_mps >= 0 or not 0 <= self.rest_fraction <= 1:
+            raise ValueError("speed_ref_mps must be >= 0 and rest_fraction in [0, 1]")
         if self.repair not in ("keep_diagonal", "clip"):
             raise ValueError("repair must be 'keep_diagonal' or 'clip'")
 
@@ -103,6 +113,19 @@ class ProcessNoise:
     def inject(x: np.ndarray, w: np.ndarray, T: float) -> np.ndarray:
         """Same as the module-level :func:`inject`."""
         return inject(x, w, T)
+
+    def speed_factor(self, x: np.ndarray) -> float:
+        """Scale of the disturbance at the state ``x``: 1 at and above ``speed_ref_mps``, falling with
+        the square of the speed through the water below it, to ``rest_fraction`` at rest."""
+        ref = self.params.speed_ref_mps
+        if ref <= 0:
+            return 1.0
+        q = float(x[0] * x[0] + x[1] * x[1] + x[2] * x[2]) / (ref * ref)
+        return min(1.0, self.params.rest_fraction + (1.0 - self.params.rest_fraction) * q)
+
+    def apply(self, x: np.ndarray) -> np.ndarray:
+        """Draw the next disturbance and inject it into ``x`` (after a plant step), speed-scaled."""
+        return inject(x, self.sample() * self.speed_factor(x), self.T)
 
 
 def inject(x: np.ndarray, w: np.ndarray, T: float) -> np.ndarray:
