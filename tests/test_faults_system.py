@@ -217,3 +217,29 @@ def test_two_fleets_at_once_share_nothing(short_sim1, tmp_path):
     for name in ("a", "b"):
         for vid, log in load_run(tmp_path / name).vehicles.items():
             assert log.last("exit")["inbox"]["dropped_total"] == 0
+
+
+def test_frozen_vehicle_is_dropped_by_the_lease_and_the_fleet_goes_on(short_sim1, tmp_path):
+    sc = short_sim1.replace_block("world", t_max_s=60.0)
+    frozen = {}
+
+    def hook(ev, sup):
+        if ev.get("event") == "progress" and ev["t"] >= 20.0 and not frozen:
+            os.kill(_pid(sup, "vehicle-1"), signal.SIGSTOP)
+            frozen.update(wall=time.time(), t=ev["t"])
+        if ev.get("event") == "death":
+            frozen["death"] = ev
+
+    rec = launch(sc, tmp_path / "run", quiet=True, inherit_signals=False, on_event=hook)
+    assert rec["status"] == "completed" and rec["stop_reason"] == "time limit", rec
+    death = frozen["death"]
+    detect_s = death["wall"] - frozen["wall"]
+    print(f"frozen vehicle dropped {detect_s:.2f} s after SIGSTOP ({death['reason']})")
+    assert death["vehicle"] == 1
+    assert detect_s < sc.zenoh.lease_ms / 1000.0 + 1.5          # the lease, not the 30 s tick timeout
+    assert all(rec["exit_codes"][f"vehicle-{i}"] == 0 for i in (0, 2, 3))
+    summary = json.loads((tmp_path / "run" / "summary.json").read_text())
+    assert summary["alive"] == [0, 2, 3]
+    # woken at shutdown, the frozen vehicle still exits through its own handler, log flushed
+    assert rec["exit_codes"]["vehicle-1"] == 0
+    assert load_run(tmp_path / "run").vehicles[1].last("exit") is not None

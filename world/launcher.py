@@ -98,10 +98,11 @@ class Supervisor:
         return [c for c in self.children.values() if c.returncode is None and c.proc.poll() is None]
 
     def stop_all(self, grace_s: float = 5.0) -> None:
-        """SIGTERM everybody still running, then SIGKILL whoever is left after ``grace_s``."""
+        """SIGTERM (and SIGCONT) everybody still running, then SIGKILL whoever is left after ``grace_s``."""
         for c in self.running():
             try:
                 c.proc.send_signal(signal.SIGTERM)
+                c.proc.send_signal(signal.SIGCONT)   # a stopped (frozen) process must wake to exit
             except ProcessLookupError:
                 pass
         deadline = time.monotonic() + grace_s
