@@ -15,7 +15,6 @@ from vehicle.control import Command
 from guidance_params import unit_test_params
 from vehicle.guidance.conditioning import (clamp_force, command_from_clamped, condition, envelope,
                                            heading_frame, wrap_angle)
-from vehicle.guidance.params import GuidanceParams
 
 P = unit_test_params()  # explicit gains, see tests/guidance_params.py
 P0 = dataclasses.replace(P, u_min=0.0)  # exactly the chapter's set (85-88)

@@ -13,7 +13,6 @@ from vehicle.guidance.field import total_force
 from vehicle.guidance.ideal_point import IdealPointParams, random_release, simulate_fleets
 from vehicle.guidance.lattice import (cell_vertices, classify_formation, lattice_errors,
                                       lattice_forces, lattice_potential, neighbour_graph)
-from vehicle.guidance.params import GuidanceParams
 
 P = unit_test_params()  # explicit gains, see tests/guidance_params.py
 LATTICE_SHAPES = {"square", "line", "T", "L", "S"}

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from vehicle.peers import PeerParams, PeerTable, predict, PeerBelief
+from vehicle.peers import PeerParams, PeerTable
 
 
 def _table():

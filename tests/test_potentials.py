@@ -8,7 +8,6 @@ import pytest
 from config.seeding import rng
 from guidance_params import unit_test_params
 from vehicle.guidance.lattice import lattice_forces, lattice_potential
-from vehicle.guidance.params import GuidanceParams
 from vehicle.guidance.potentials import (obstacle_force, obstacle_magnitude, obstacle_potential,
                                          saturation_distance, vertex_force, vertex_magnitude,
                                          vertex_potential, waypoint_force, waypoint_magnitude,

@@ -10,7 +10,6 @@ import pytest
 from guidance_params import unit_test_params
 from vehicle.guidance.field import total_force_batch
 from vehicle.guidance.ideal_point import IdealPointParams, simulate_fleets
-from vehicle.guidance.params import GuidanceParams
 from vehicle.guidance.potentials import obstacle_magnitude
 from vehicle.guidance.rotor import rotor_force
 from world.obstacles import Circle, Ellipse, Rectangle, pack_obstacles

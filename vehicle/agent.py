@@ -112,6 +112,14 @@ class VehicleAgent:
         """The obstacles the world says are within sonar range this tick."""
         self.obstacles = list(obstacles)
 
+    def start_tick(self, obstacles: list, alive) -> None:
+        """Begin a world tick: take the sensed obstacles and forget peers the world no longer lists
+        as alive. Both runners call this, so they cannot diverge on it."""
+        self.sense(obstacles)
+        for peer in self.peers.ids():
+            if peer not in alive:
+                self.forget_peer(peer)
+
     def hear(self, msg: Estimate) -> None:
         """A peer's estimate message reached this vehicle's modem (the transport delivered it).
 

@@ -126,10 +126,7 @@ class VehicleNode:
             return
         agent = self.agent
         sensing = self.sensing.pop(tick.k)
-        agent.sense(obstacles_from_sensing(sensing.obstacles))
-        for peer in agent.peers.ids():
-            if peer not in tick.alive:
-                agent.forget_peer(peer)
+        agent.start_tick(obstacles_from_sensing(sensing.obstacles), tick.alive)
         for sender in sorted(tick.counts):
             if sender == self.id or sender not in tick.alive:
                 continue

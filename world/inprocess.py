@@ -38,10 +38,7 @@ def run_inprocess(scenario, run_dir: Path, *, progress=None, key: bytes | None =
             for vid in tick.alive:
                 agent = agents[vid]
                 sensing = decode(encode(world.sensing(vid), key), key, expect="sensing")
-                agent.sense(obstacles_from_sensing(sensing.obstacles))
-                for peer in agent.peers.ids():
-                    if peer not in tick.alive:
-                        agent.forget_peer(peer)
+                agent.start_tick(obstacles_from_sensing(sensing.obstacles), tick.alive)
                 for m in heard:
                     if m.sender != vid:
                         agent.hear(m)

@@ -29,7 +29,6 @@ other run folder is deleted and run again.
 from __future__ import annotations
 
 import csv
-import dataclasses
 import itertools
 import json
 import math

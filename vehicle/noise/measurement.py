@@ -18,7 +18,6 @@ Decisions on the chapter's text (see docs/estimation.md):
 """
 from __future__ import annotations
 
-import dataclasses
 import functools
 import tomllib
 from dataclasses import dataclass
