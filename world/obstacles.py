@@ -8,7 +8,8 @@ Decisions on the chapter's errata:
 - Rectangles (eqs. 48-49): ``half_length`` (a) and ``half_breadth`` (b) are half-extents along the
   rectangle's own x and y axes; the box is rotated by ``heading`` (rad, from global x towards y).
 - Ellipses (eqs. 50-62): closest point by Eberly's robust bisection on the 1-D root of eq. 55 (in
-  the first quadrant of the ellipse's own frame, by symmetry); the normal is the normalized
+  the first quadrant of the ellipse's own frame, by symmetry), solved for u = s + 1 so that points
+  next to the major axis keep their precision (issue 11); the normal is the normalized
   gradient of eq. 50 at the closest point (eq. 60), not the radial direction of eqs. 61-62.
 
 All kernels broadcast over leading dimensions, so one obstacle can be evaluated at many points and
@@ -22,10 +23,10 @@ from typing import Any, Iterable, Mapping, Sequence, Union
 
 import numpy as np
 
-# Bisection steps for the root of the ellipse's secular equation: each halves the bracket. In a
-# stress test (b/a down to 1e-3, points from 1e-8 a to 100 a away) 60 steps agree with 200 to a
-# relative 1e-11 in distance and 80 exactly; tests/test_obstacles.py passes from 50.
-_ELLIPSE_BISECTIONS = 64
+# Bisection steps for the root of the ellipse's secular equation (geometric while the bracket is
+# wider than a factor 4, then halving): ~11 + ~55 reach the float's resolution from any bracket;
+# tests/test_ellipse_robust.py checks 1e-9 of the size against a 50-digit reference.
+_ELLIPSE_BISECTIONS = 80
 
 
 def _rotate_to_local(points: np.ndarray, center: np.ndarray, heading: np.ndarray) -> np.ndarray:
@@ -93,33 +94,48 @@ def rectangle_distance_normal(points, center, half_length, half_breadth, heading
     return d, _rotate_to_global(n_loc, heading)
 
 
-def _ellipse_root(r0: np.ndarray, z0: np.ndarray, z1: np.ndarray, g: np.ndarray) -> np.ndarray:
-    """Eberly's root s of F(s) = (r0 z0/(s+r0))^2 + (z1/(s+1))^2 - 1 (eq. 55 rescaled), bisection.
+def _ellipse_root(n0: np.ndarray, rm1: np.ndarray, z1: np.ndarray, g: np.ndarray) -> np.ndarray:
+    """Root u of G(u) = (n0/(u + rm1))^2 + (z1/u)^2 - 1 (eq. 55 rescaled), bisection.
 
-    ``z = y / e`` with ``y`` in the first quadrant, ``r0 = (e0/e1)^2 >= 1``, ``z1 > 0``; F is
-    strictly decreasing on s > -1, the root lies in [z1 - 1, |(r0 z0, z1)| - 1] (outside) or
-    [z1 - 1, 0] (inside).
+    Eberly's secular equation in s, shifted to u = s + 1 so that it keeps full relative precision
+    when the point is close to the major axis (there s -> -1 and s + 1 cancelled to 0 or to garbage:
+    issue 11). ``z = y/e`` with y in the first quadrant and z1 > 0, ``n0 = r0 z0``,
+    ``rm1 = r0 - 1 = (e0^2 - e1^2)/e1^2 >= 0``. G is strictly decreasing on u > 0; the root lies in
+    [z1, 1] inside (g < 0) and [z1, |(n0, z1)|] outside. A bracket wider than a factor 4 is split
+    at its geometric mean (z1 may be as small as the smallest subnormal: about 11 such steps take
+    any bracket below a factor 4), a narrower one at its midpoint (about 55 steps reach the
+    float's resolution). Fixed step count, no early exit, branch-free: ports to a compiled kernel.
     """
-    n0 = r0 * z0
-    s0 = z1 - 1.0
-    s1 = np.where(g < 0.0, 0.0, np.hypot(n0, z1) - 1.0)
+    u0 = z1
+    u1 = np.where(g < 0.0, 1.0, np.hypot(n0, z1))
     for _ in range(_ELLIPSE_BISECTIONS):
-        s = 0.5 * (s0 + s1)
-        ratio0 = n0 / (s + r0)
-        ratio1 = z1 / (s + 1.0)
-        gs = ratio0 * ratio0 + ratio1 * ratio1 - 1.0
-        pos = gs > 0.0
-        s0 = np.where(pos, s, s0)
-        s1 = np.where(pos, s1, s)
-    return 0.5 * (s0 + s1)
+        u = np.where(u1 > 4.0 * u0, np.sqrt(u0) * np.sqrt(u1), 0.5 * (u0 + u1))
+        ratio0 = n0 / (u + rm1)
+        ratio1 = z1 / u
+        gu = ratio0 * ratio0 + ratio1 * ratio1 - 1.0
+        pos = gu > 0.0
+        u0 = np.where(pos, u, u0)
+        u1 = np.where(pos, u1, u)
+    return 0.5 * (u0 + u1)
 
 
 def ellipse_closest_point(points_local, semi_major, semi_minor):
     """Closest boundary point of axis-aligned ellipses (x/a)^2 + (y/b)^2 = 1 (eq. 50), a >= b.
 
     Eberly, "Distance from a point to an ellipse, an ellipsoid, or a hyperellipsoid" (2013): work in
-    the first quadrant, bisect on the 1-D root (robust near the axes and at the centre), handle the
-    axis cases in closed form. Returns (closest point (..., 2) with the input's signs, distance >= 0).
+    the first quadrant (y0, y1) = (|x|, |y|) with (e0, e1) = (a, b), and
+
+    - y1 > 0 with y0 > 0 (z1 = y1/e1 > 0, general case): bisect the secular equation for u = s + 1
+      (:func:`_ellipse_root`), x0 = r0 y0/(u + r0 - 1), x1 = y1/u (eq. 54 with t = (u - 1) e1^2);
+      on the boundary (g = 0) the point itself;
+    - y0 = 0 (on the minor axis, or z1 underflowing is handled below): the co-vertex (0, e1);
+    - y1 = 0 or z1 = 0 (on the major axis): inside the medial segment y0 < (e0^2 - e1^2)/e0 the
+      closest points are (x0, +-x1) with x0 = e0^2 y0/(e0^2 - e1^2), x1 = e1 sqrt(1 - (x0/e0)^2),
+      the +y one is returned (a documented choice: sign(0) = +1); beyond it the vertex (e0, 0).
+
+    At the centre of a non-circular ellipse that is the co-vertex (0, +b); of a circle, (a, 0).
+    Finite for every finite input whose squares (x/b)^2 do not overflow. Returns (closest point
+    (..., 2) with the input's signs, distance >= 0, g = (x/a)^2 + (y/b)^2 - 1 (< 0 inside)).
     """
     p = np.asarray(points_local, dtype=float)
     e0 = np.asarray(semi_major, dtype=float)
@@ -128,51 +144,56 @@ def ellipse_closest_point(points_local, semi_major, semi_minor):
     y1 = np.abs(p[..., 1])
     e0, e1, y0, y1 = np.broadcast_arrays(e0, e1, y0, y1)
 
-    # general case y0 > 0, y1 > 0
     z0 = y0 / e0
     z1 = y1 / e1
     g = z0 * z0 + z1 * z1 - 1.0
     r0 = (e0 / e1) ** 2
-    general = (y0 > 0.0) & (y1 > 0.0)
+    rm1 = (e0 - e1) * (e0 + e1) / (e1 * e1)  # r0 - 1 without cancellation
+    general = (y0 > 0.0) & (z1 > 0.0)
     z1_safe = np.where(general, z1, 1.0)
-    s = _ellipse_root(r0, z0, z1_safe, g)
-    x0_gen = r0 * y0 / (s + r0)  # eq. 54 with t = s e1^2
-    x1_gen = y1 / (s + 1.0)
+    u = _ellipse_root(np.where(general, r0 * z0, 0.0), rm1, z1_safe, np.where(general, g, -1.0))
+    x0_gen = r0 * y0 / (u + rm1)  # eq. 54, u = s + 1
+    x1_gen = y1 / u
     on_boundary = general & (g == 0.0)
     x0_gen = np.where(on_boundary, y0, x0_gen)
     x1_gen = np.where(on_boundary, y1, x1_gen)
 
-    # y0 == 0 (on the minor axis): closest point is the co-vertex (0, e1)
-    # y1 == 0 (on the major axis): interior medial segment or the vertex (e0, 0)
+    # on the major axis (y1 == 0, or so close that z1 underflows): medial segment or the vertex
     numer0 = e0 * y0
-    denom0 = e0 * e0 - e1 * e1
+    denom0 = (e0 - e1) * (e0 + e1)
     medial = numer0 < denom0
     xde0 = np.where(medial, numer0 / np.where(denom0 > 0.0, denom0, 1.0), 1.0)
     x0_ax = np.where(medial, e0 * xde0, e0)
     x1_ax = np.where(medial, e1 * np.sqrt(np.maximum(1.0 - xde0 * xde0, 0.0)), 0.0)
 
-    x0 = np.where(general, x0_gen, np.where(y1 > 0.0, 0.0, x0_ax))
-    x1 = np.where(general, x1_gen, np.where(y1 > 0.0, e1, x1_ax))
+    minor_axis = (y0 == 0.0) & (z1 > 0.0)  # the co-vertex (0, e1)
+    x0 = np.where(general, x0_gen, np.where(minor_axis, 0.0, x0_ax))
+    x1 = np.where(general, x1_gen, np.where(minor_axis, e1, x1_ax))
     dist = np.hypot(x0 - y0, x1 - y1)
     closest = np.stack((x0 * _sign_nonzero(p[..., 0]), x1 * _sign_nonzero(p[..., 1])), axis=-1)
-    return closest, dist
+    return closest, dist, g
 
 
 def ellipse_distance_normal(points, center, semi_major, semi_minor, heading):
     """Signed distance and outward normal of rotated ellipses (eqs. 50-60, robust closest point).
 
-    The normal is the normalized gradient (x_e/a^2, y_e/b^2) at the closest point x_e (eq. 60).
+    The normal is the normalized gradient (x_e/a^2, y_e/b^2) at the closest point x_e (eq. 60),
+    computed as (x_e (b/a)^2, y_e) (same direction, no a^2 overflow). Where the closest point is
+    not unique (inside on the major axis, the centre) it is the documented choice of
+    :func:`ellipse_closest_point`; always finite and of unit length.
     """
     points = np.asarray(points, dtype=float)
     heading = np.asarray(heading, dtype=float)
     a = np.asarray(semi_major, dtype=float)
     b = np.asarray(semi_minor, dtype=float)
     p = _rotate_to_local(points, np.asarray(center, dtype=float), heading)
-    closest, dist = ellipse_closest_point(p, a, b)
-    inside = (p[..., 0] / a) ** 2 + (p[..., 1] / b) ** 2 < 1.0
-    d = np.where(inside, -dist, dist)
-    grad = np.stack((closest[..., 0] / (a * a), closest[..., 1] / (b * b)), axis=-1)  # eq. 60
-    n_loc = grad / np.linalg.norm(grad, axis=-1, keepdims=True)
+    closest, dist, g = ellipse_closest_point(p, a, b)
+    d = np.where(g < 0.0, -dist, dist)
+    q = b / a
+    gx = closest[..., 0] * (q * q)  # eq. 60, scaled by b^2
+    gy = closest[..., 1]
+    norm = np.hypot(gx, gy)  # > 0: the closest point is on the boundary, never the centre
+    n_loc = np.stack((gx / norm, gy / norm), axis=-1)
     return d, _rotate_to_global(n_loc, heading)
 
 
