@@ -23,7 +23,7 @@ def _rotor_at(points, velocity, obstacles, waypoint=WP, params=P):
     packed = pack_obstacles(obstacles)
     d, n = packed.distance_normal(points)
     v = np.broadcast_to(np.asarray(velocity, float), np.shape(points))
-    return rotor_force(points, v, waypoint, d, n, packed.centers, params), d, n
+    return rotor_force(points, v, waypoint, d, n, packed, params), d, n
 
 
 def test_rotor_circle_direction_and_support():
@@ -65,8 +65,8 @@ def test_rotor_tie_break_on_a_flat_face():
     # no way-point or A_r = 0: no rotor
     packed = pack_obstacles([wall])
     d, n = packed.distance_normal(pts)
-    assert np.all(rotor_force(pts, np.zeros_like(pts), None, d, n, packed.centers, P) == 0)
-    assert np.all(rotor_force(pts, np.zeros_like(pts), WP, d, n, packed.centers, NO_ROTOR) == 0)
+    assert np.all(rotor_force(pts, np.zeros_like(pts), None, d, n, packed, P) == 0)
+    assert np.all(rotor_force(pts, np.zeros_like(pts), WP, d, n, packed, NO_ROTOR) == 0)
 
 
 def _curl(field, pts, h=1e-4):

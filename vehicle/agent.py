@@ -95,6 +95,7 @@ class VehicleAgent:
         self.links = {j: Link(scenario.channel, seed, j, vid) for j in scenario.ids if j != vid}
         self.schedule = SendSchedule(scenario.channel.min_interval_s)
         self.ctrl = ControllerState()
+        self.rotor_state = None  # the guidance rotor's circulation sides (hysteresis), state in/out
         self.u_act = np.zeros(S.N_INPUTS)
         self.obstacles: list = []
         self.waypoint = np.asarray(scenario.mission.waypoint, float)
@@ -171,7 +172,8 @@ class VehicleAgent:
         pos = xh[S.X:S.Z]
         vel = ground_velocity(xh)
         f, parts = total_force(pos, vel, self.waypoint, self.obstacles, self.peers.positions(),
-                               self.sc.guidance)
+                               self.sc.guidance, rotor_state=self.rotor_state)
+        self.rotor_state = parts.rotor_state
         cmd = condition(f, xh[S.U], xh[S.PSI], xh[S.R], self.sc.guidance)
         u_act, self.ctrl = autopilot(xh, cmd, self.depth_c, self.ctrl, self.sc.control, self.plant)
         self.u_act = np.asarray(u_act, float)

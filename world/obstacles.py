@@ -17,8 +17,9 @@ many obstacles (packed with :func:`pack_obstacles`) at one or many points.
 """
 from __future__ import annotations
 
+import functools
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, Iterable, Mapping, Sequence, Union
 
 import numpy as np
@@ -380,9 +381,74 @@ class PackedObstacles:
     order: np.ndarray  # permutation: packed (circles, rectangles, ellipses) -> given order
     centers: np.ndarray
     bounding_radii: np.ndarray
+    _cache: dict = field(default_factory=dict, compare=False, repr=False)  # derived static geometry
 
     def __len__(self) -> int:
         return int(self.centers.shape[0])
+
+    def half_widths(self, direction):
+        """Support half-widths (..., K) along unit directions (..., 2): obstacle k spans
+        [c_k . e - w_k, c_k . e + w_k] when projected on e (exact for every kind)."""
+        e = np.asarray(direction, dtype=float)[..., None, :]  # (..., 1, 2)
+        parts = []
+        c, r = self.circles
+        if c.shape[0]:
+            parts.append(np.broadcast_to(r, e.shape[:-2] + r.shape))
+        for (c, a, b, h), ellipse in ((self.rectangles, False), (self.ellipses, True)):
+            if c.shape[0]:
+                ch, sh = np.cos(h), np.sin(h)
+                pa = e[..., 0] * ch + e[..., 1] * sh  # e along the obstacle's own x axis
+                pb = -e[..., 0] * sh + e[..., 1] * ch
+                parts.append(np.hypot(a * pa, b * pb) if ellipse else a * np.abs(pa) + b * np.abs(pb))
+        if not parts:
+            return np.zeros(e.shape[:-2] + (0,))
+        return np.concatenate(parts, axis=-1)[..., self.order]
+
+    def boundary_samples(self, per_obstacle: int = 256) -> np.ndarray:
+        """(K, per_obstacle, 2) points on each obstacle's boundary (global frame), in the given order."""
+        t = np.arange(per_obstacle) / per_obstacle
+        th = 2.0 * np.pi * t
+        out = []
+        c, r = self.circles
+        if c.shape[0]:
+            out.append(c[:, None, :] + r[:, None, None] * np.stack((np.cos(th), np.sin(th)), -1)[None])
+        for (c, a, b, h), ellipse in ((self.rectangles, False), (self.ellipses, True)):
+            if not c.shape[0]:
+                continue
+            a_, b_ = a[:, None], b[:, None]
+            if ellipse:
+                lx, ly = a_ * np.cos(th)[None], b_ * np.sin(th)[None]
+            else:  # perimeter by arc length, counter-clockwise from (a, -b)
+                s = t[None] * 4.0 * (a_ + b_)
+                lx = np.select([s < 2 * b_, s < 2 * b_ + 2 * a_, s < 4 * b_ + 2 * a_],
+                               [np.broadcast_to(a_, s.shape), a_ - (s - 2 * b_),
+                                np.broadcast_to(-a_, s.shape)], -a_ + (s - 4 * b_ - 2 * a_))
+                ly = np.select([s < 2 * b_, s < 2 * b_ + 2 * a_, s < 4 * b_ + 2 * a_],
+                               [-b_ + s, np.broadcast_to(b_, s.shape), b_ - (s - 2 * b_ - 2 * a_)],
+                               np.broadcast_to(-b_, s.shape))
+            ch, sh = np.cos(h)[:, None], np.sin(h)[:, None]
+            out.append(np.stack((c[:, None, 0] + ch * lx - sh * ly, c[:, None, 1] + sh * lx + ch * ly), -1))
+        if not out:
+            return np.zeros((0, per_obstacle, 2))
+        return np.concatenate(out, axis=0)[self.order]
+
+    def gaps(self) -> np.ndarray:
+        """(K, K) symmetric approximate clearance between obstacles (m; negative when they overlap,
+        0 on the diagonal): the smallest signed distance from one's boundary samples (256 each) to
+        the other, which overestimates a positive gap by at most the sampling's sagitta. Cached."""
+        if "gaps" not in self._cache:
+            K = len(self)
+            if K == 0:
+                g = np.zeros((0, 0))
+            else:
+                pts = self.boundary_samples()  # (K, S, 2)
+                d, _ = self.distance_normal(pts.reshape(-1, 2))  # (K S, K)
+                m = d.reshape(K, -1, K).min(axis=1)  # m[i, j]: from i's boundary to j
+                g = np.minimum(m, m.T)
+                np.fill_diagonal(g, 0.0)
+            g.flags.writeable = False
+            self._cache["gaps"] = g
+        return self._cache["gaps"]
 
     def distance_normal(self, points):
         pts = np.asarray(points, dtype=float)[..., None, :]  # (..., 1, 2) broadcast against (K,)
@@ -411,10 +477,26 @@ class PackedObstacles:
 
 
 def pack_obstacles(obstacles: Iterable[Obstacle] | PackedObstacles) -> PackedObstacles:
-    """Group obstacles by kind into arrays (idempotent on an already packed set)."""
+    """Group obstacles by kind into arrays (idempotent on an already packed set).
+
+    The same obstacles (equal values, same order) give the same cached, read-only object, so that
+    derived static geometry (``gaps``) is computed once per obstacle set, not once per call.
+    """
     if isinstance(obstacles, PackedObstacles):
         return obstacles
-    obs = list(obstacles)
+    obs = tuple(obstacles)
+    try:
+        return _pack_cached(obs)
+    except TypeError:  # unhashable: not obstacles; _pack raises the clear error
+        return _pack(obs)
+
+
+@functools.lru_cache(maxsize=256)
+def _pack_cached(obs: tuple) -> PackedObstacles:
+    return _pack(obs)
+
+
+def _pack(obs: tuple) -> PackedObstacles:
     circ = [o for o in obs if isinstance(o, Circle)]
     rect = [o for o in obs if isinstance(o, Rectangle)]
     ell = [o for o in obs if isinstance(o, Ellipse)]
@@ -431,7 +513,7 @@ def pack_obstacles(obstacles: Iterable[Obstacle] | PackedObstacles) -> PackedObs
     def centers(items: Sequence[Any]) -> np.ndarray:
         return np.array([o.center for o in items], dtype=float).reshape(-1, 2)
 
-    return PackedObstacles(
+    packed = PackedObstacles(
         circles=(centers(circ), arr(circ, "radius")),
         rectangles=(centers(rect), arr(rect, "half_length"), arr(rect, "half_breadth"),
                     arr(rect, "heading")),
@@ -440,6 +522,10 @@ def pack_obstacles(obstacles: Iterable[Obstacle] | PackedObstacles) -> PackedObs
         centers=np.array([o.center for o in obs], dtype=float).reshape(-1, 2),
         bounding_radii=np.array([o.bounding_radius for o in obs], dtype=float),
     )
+    for a in (*packed.circles, *packed.rectangles, *packed.ellipses, packed.order, packed.centers,
+              packed.bounding_radii):
+        a.flags.writeable = False  # shared through the cache
+    return packed
 
 
 __all__ = ["Circle", "Rectangle", "Ellipse", "Obstacle", "obstacle_from_dict", "PackedObstacles",

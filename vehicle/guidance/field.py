@@ -7,7 +7,7 @@ written without divisions that vanish at their centres.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Iterable, Optional
 
 import numpy as np
@@ -15,7 +15,7 @@ import numpy as np
 from vehicle.guidance.lattice import lattice_forces
 from vehicle.guidance.params import GuidanceParams
 from vehicle.guidance.potentials import obstacle_force, waypoint_force
-from vehicle.guidance.rotor import rotor_forces
+from vehicle.guidance.rotor import RotorState, rotor_forces
 from world.obstacles import Obstacle, PackedObstacles, pack_obstacles
 
 
@@ -29,6 +29,8 @@ class ForceParts:
     vertices: np.ndarray  # peers' cell vertices, eq. 21 third sum
     peers: np.ndarray  # peers' safety discs (obstacle term)
     damping: np.ndarray  # viscous dissipation -c v (our addition, see GuidanceParams.damping)
+    # the rotor's circulation sides after this evaluation: pass it back in next time (hysteresis)
+    rotor_state: RotorState = field(default_factory=RotorState, compare=False)
 
     @property
     def total(self) -> np.ndarray:
@@ -65,12 +67,15 @@ def waypoint_reference(positions, peer_positions, params: GuidanceParams, peer_v
 
 
 def total_force_batch(positions, velocities, waypoint, obstacles: Iterable[Obstacle] | PackedObstacles,
-                      peer_positions, params: GuidanceParams, peer_valid=None):
+                      peer_positions, params: GuidanceParams, peer_valid=None,
+                      rotor_state: RotorState | None = None):
     """f for N vehicles at once: positions, velocities (N, 2); peer_positions (N, M, 2).
 
     ``waypoint`` (2,) or None; ``obstacles`` a sequence of obstacles or a :class:`PackedObstacles`
-    (pack once with ``pack_obstacles`` when calling often). Non-finite peer rows, or rows where
-    ``peer_valid`` (N, M) is False, are ignored. Returns (f (N, 2), ForceParts of (N, 2) arrays).
+    (``pack_obstacles`` caches equal sets). Non-finite peer rows, or rows where
+    ``peer_valid`` (N, M) is False, are ignored. ``rotor_state``: the previous call's
+    ``parts.rotor_state`` (sides (N, K)); None decides the rotor sides afresh (no hysteresis).
+    Returns (f (N, 2), ForceParts of (N, 2) arrays, with the new ``rotor_state``).
     """
     x = np.asarray(positions, dtype=float)
     v = np.asarray(velocities, dtype=float)
@@ -80,9 +85,11 @@ def total_force_batch(positions, velocities, waypoint, obstacles: Iterable[Obsta
     if len(packed):
         d, n = packed.distance_normal(x)  # (N, K), (N, K, 2), eqs. 46-62
         a_obs = obstacle_force(d, n, params.A_plus, params.obstacle_saturation).sum(axis=-2)
-        a_rot = rotor_forces(x, v, waypoint, d, n, packed.centers, params).sum(axis=-2)
+        rot, new_state = rotor_forces(x, v, waypoint, d, n, packed, params, rotor_state)
+        a_rot = rot.sum(axis=-2)
     else:
         a_obs, a_rot = zeros, zeros
+        new_state = RotorState(sides=np.zeros(x.shape[:-1] + (0,)))
     peers = np.asarray(peer_positions, dtype=float)
     x_ref = waypoint_reference(x, peers, params, peer_valid)
     a_wp = zeros if waypoint is None else waypoint_force(x_ref, np.asarray(waypoint, dtype=float),
@@ -93,20 +100,27 @@ def total_force_batch(positions, velocities, waypoint, obstacles: Iterable[Obsta
         a_vert, a_peer = zeros, zeros
     a_damp = -params.damping * v if params.damping else zeros
     parts = ForceParts(obstacles=a_obs, rotor=a_rot, waypoint=a_wp, vertices=a_vert, peers=a_peer,
-                       damping=a_damp)
+                       damping=a_damp, rotor_state=new_state)
     return parts.total, parts
 
 
 def total_force(position, velocity, waypoint: Optional[np.ndarray],
-                obstacles: Iterable[Obstacle] | PackedObstacles, peer_positions, params: GuidanceParams):
+                obstacles: Iterable[Obstacle] | PackedObstacles, peer_positions, params: GuidanceParams,
+                rotor_state: RotorState | None = None):
     """f_i (2,) at one vehicle and its ForceParts (each (2,)); see :func:`total_force_batch`.
 
-    position, velocity (2,); waypoint (2,) or None; peer_positions (M, 2) (M may be 0).
+    position, velocity (2,); waypoint (2,) or None; peer_positions (M, 2) (M may be 0);
+    ``rotor_state`` the previous ``parts.rotor_state`` (sides (K,)) or None.
     """
     x = np.asarray(position, dtype=float).reshape(1, 2)
     v = np.asarray(velocity, dtype=float).reshape(1, 2)
     peers = np.asarray(peer_positions, dtype=float).reshape(1, -1, 2)
-    f, parts = total_force_batch(x, v, waypoint, obstacles, peers, params)
+    if rotor_state is not None:
+        rotor_state = RotorState(keys=rotor_state.keys,
+                                 sides=np.asarray(rotor_state.sides, float).reshape(1, -1))
+    f, parts = total_force_batch(x, v, waypoint, obstacles, peers, params, rotor_state=rotor_state)
+    rs = parts.rotor_state
     single = ForceParts(**{k: getattr(parts, k)[0] for k in
-                           ("obstacles", "rotor", "waypoint", "vertices", "peers", "damping")})
+                           ("obstacles", "rotor", "waypoint", "vertices", "peers", "damping")},
+                        rotor_state=RotorState(keys=rs.keys, sides=np.asarray(rs.sides)[0]))
     return f[0], single

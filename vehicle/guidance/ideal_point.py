@@ -101,10 +101,13 @@ def simulate_fleets(positions, guidance, point: IdealPointParams, steps: int, wa
     if velocities is not None:
         state = IdealPointState(x=state.x, v=np.asarray(velocities, float).reshape(-1, 2).copy(), a=state.a)
 
+    rotor = [None]  # the rotor's hysteresis state, carried from sample to sample
+
     def force(x, v):
         xf = x.reshape(R, n, 2)
         peers = xf[:, idx, :].reshape(R * n, n - 1, 2)
-        f, _ = total_force_batch(x, v, waypoint, packed, peers, guidance)
+        f, parts = total_force_batch(x, v, waypoint, packed, peers, guidance, rotor_state=rotor[0])
+        rotor[0] = parts.rotor_state
         return f
 
     final, traj = simulate(state, force, point, steps, record_every)

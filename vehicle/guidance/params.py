@@ -42,12 +42,18 @@ class GuidanceParams:
                        "rotor range scale: a_r(d) = A_r/d^2 exp(A_r/d), tangential to obstacles;"
                        " 0 turns the rotor off")
     rotor_align_tol: float = param(1e-6, "1", "ours (eq. 29, case r_i = 1)",
-                                   "cross product (sine) below which the way-point counts as exactly "
-                                   "behind the obstacle and the tie-break picks the side")
+                                   "relative asymmetry of a group's lateral extent (and sine of the "
+                                   "velocity's lateral part) below which the rotor side counts as tied")
+    rotor_group_gap: float = param(50.0, "m", "ours (sec. 2.4; issue 11: one circulation per blocking group)",
+                                   "obstacles closer than this (about two stand-offs, where a_o = A_0 at"
+                                   " ~25 m) form one group that shares one rotor side")
+    rotor_switch_ratio: float = param(2.0, "1", "ours (issue 11: rotor hysteresis)",
+                                      "a group's rotor side is kept until it needs this many times the"
+                                      " other side's lateral excursion round the group")
     rotor_tie_break: str = param("position", "-", "ours (eq. 29, case r_i = 1)",
-                                 "tie-break when the way-point is exactly behind the obstacle: "
-                                 "'position' (side of the centre line, then velocity) or 'velocity' "
-                                 "(velocity first, as printed)")
+                                 "how the rotor side is picked: 'position' (the group's extent seen "
+                                 "from the vehicle, then the velocity on a tie) or 'velocity' "
+                                 "(velocity first, as eq. 29 prints for r_i = 1, then the extent)")
     # --- dissipation, sec. 2.1 ---
     damping: float = param(0.15, "1/s", "ours (sec. 2.1: the chapter relies on lag for dissipation)",
                            "viscous term -damping * v added to f; the guidance's velocity command is a "
@@ -93,7 +99,9 @@ class GuidanceParams:
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and value > 0 and value < float("inf")):
                 raise ValueError(f"GuidanceParams.{name} must be a positive finite number, got {value!r}")
-        for name in ("A_r", "safety_radius", "u_min", "rotor_align_tol", "damping", "turn_speed",
+        if not self.rotor_switch_ratio >= 1.0:
+            raise ValueError(f"GuidanceParams.rotor_switch_ratio must be >= 1, got {self.rotor_switch_ratio}")
+        for name in ("A_r", "rotor_group_gap", "safety_radius", "u_min", "rotor_align_tol", "damping", "turn_speed",
                      "turn_force_min", "turn_side_keep", "waypoint_group_radius", "park_force",
                      "unpark_factor", "rest_speed"):
             value = getattr(self, name)
