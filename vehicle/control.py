@@ -42,6 +42,10 @@ class ControllerGains:
                          "switching gain of the speed loop")
     phi_u: float = param(0.05, "m/s", "design choice (not printed)",
                          "boundary-layer width of the speed loop")
+    u_astern: float = param(0.3, "m/s", "ours (issue 11: eq. 41 has no low-speed provision)",
+                            "forward speed below which the astern propeller rate is bounded in "
+                            "proportion, n >= -n_max max(u, 0)/u_astern: a parked AUV idles, it "
+                            "does not run full astern and back up")
     # heading, eq. 43
     s_v: float = param(-0.074, "s/m", "eq. 43", "sliding-surface weight on v error")
     s_r: float = param(0.816, "s", "eq. 43", "sliding-surface weight on r error")
@@ -58,6 +62,22 @@ class ControllerGains:
     k_theta: float = param(1.070, "-", "eq. 45", "equivalent control on theta")
     eta_z: float = param(4.0, "rad", "eq. 45", "switching gain of the depth loop (clamped to delta_max)")
     phi_z: float = param(0.4, "-", "eq. 45", "boundary-layer width of the depth loop")
+
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.u_astern, (int, float)) and 0.0 < self.u_astern < math.inf):
+            raise ValueError(f"ControllerGains.u_astern must be a positive finite speed (m/s), got {self.u_astern!r}")
+
+
+def astern_limit(u: float, gains: ControllerGains, plant_params: AUVParams) -> float:
+    """Largest astern propeller rate (rad/s, >= 0) allowed at forward speed u (our addition).
+
+    Full astern (n_max) from u_astern up; in proportion below; none at rest or drifting astern.
+    Eq. 41 alone asks for full astern at any braking demand near rest, because its equivalent
+    control n^2 ~ (udot_c - eta_u tanh((u - u_c)/phi_u))/(alpha beta) does not vanish with u while
+    the plant's drag does; on this plant (eq. 38, thrust ~ n|n| - u|u|) that backs the AUV up.
+    """
+    return plant_params.n_max * min(1.0, max(u, 0.0) / gains.u_astern)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -106,5 +126,6 @@ def autopilot(x, command: Command, z_c: float, state: ControllerState, gains: Co
     d_r = heading_control(xs[V], xs[R], xs[PSI], command.r_c, command.psi_c, gains)
     d_s = depth_control(xs[Q], xs[THETA], xs[Z], z_c, gains)
     dm, nm = plant_params.delta_max, plant_params.n_max
-    u_act = np.array([min(max(d_r, -dm), dm), min(max(d_s, -dm), dm), min(max(n, -nm), nm)])
+    n_lo = -astern_limit(xs[U], gains, plant_params)  # bounded astern near rest (issue 11)
+    u_act = np.array([min(max(d_r, -dm), dm), min(max(d_s, -dm), dm), min(max(n, n_lo), nm)])
     return u_act, state

@@ -25,7 +25,16 @@ Decisions (one line each):
   u_max/T in the braking branch; an inner-bound violation is fixed radially. If the result is
   still outside the set (Table 3 does not guarantee it), the Euclidean projection onto the annular
   sector finishes the job.
-- Angle of V = 0 (full stop, only if rho_lo = 0) is taken as the admissible angle nearest to 0.
+- Heading hold (issue 11): below ``hold_speed`` the direction of V is meaningless (braking to rest
+  leaves a round-off V of ~1e-18 m/s whose atan2 flipped the commanded heading by pi and asked for
+  r_c ~ -15.7 rad/s); there the angle of V is taken as the admissible angle nearest to 0: the
+  heading holds, or turns at the rate limit when r_prev is too large to stop in one sample.
+- Feasible set of the output (tested over 200 000 random draws): with u+ = max(u_prev, 0), every
+  command is finite, rho_lo <= u_c <= rho_hi, udot_c = (u_c - u+)/T, theta_lo <= T r_c <= theta_hi
+  and psi_c = wrap(psi_prev + T r_c) in (-pi, pi]. For a state inside the envelope that is
+  0 <= u_c <= u_max, |udot_c| <= udot_max, |r_c| <= r_max, |r_c - r_prev| <= T rdot_max.
+- Non-finite inputs are read as 0 (no force, at rest, no yaw rate, heading 0) and forces above
+  ``MAX_FORCE`` are scaled down to it (same direction), so no NaN leaves ``condition``.
 """
 from __future__ import annotations
 
@@ -40,6 +49,8 @@ from vehicle.guidance.params import GuidanceParams
 ADMISSIBLE_TOL = 1e-9
 # smallest |V| (m/s) that is scaled radially onto the inner circle; below it V is replaced by rho_lo e_par
 MIN_SCALABLE = 1e-150
+# forces (m/s^2) above this magnitude are scaled down to it before conditioning (no overflow)
+MAX_FORCE = 1e12
 
 
 @dataclass(frozen=True)
@@ -73,16 +84,17 @@ def envelope(u_prev, r_prev, params: GuidanceParams) -> Envelope:
     return Envelope(rho_lo=rho_lo, rho_hi=rho_hi, theta_lo=th_lo, theta_hi=th_hi)
 
 
-def _angle(v_par, v_perp, env: Envelope):
-    """angle(V), with the convention for V = 0 (the admissible angle nearest to 0)."""
+def _angle(v_par, v_perp, env: Envelope, hold: float = 0.0):
+    """angle(V), with the convention for |V| <= hold (the admissible angle nearest to 0)."""
     rho = np.hypot(v_par, v_perp)
-    return np.where(rho > 0.0, np.arctan2(v_perp, v_par), np.clip(0.0, env.theta_lo, env.theta_hi))
+    return np.where(rho > hold, np.arctan2(v_perp, v_par), np.clip(0.0, env.theta_lo, env.theta_hi))
 
 
-def is_admissible(v_par, v_perp, env: Envelope, tol: float = ADMISSIBLE_TOL):
-    """Whether V lies in the annular sector (up to tol in m/s and rad)."""
+def is_admissible(v_par, v_perp, env: Envelope, tol: float = ADMISSIBLE_TOL, hold: float = 0.0):
+    """Whether V lies in the annular sector (up to tol in m/s and rad); below ``hold`` (and tol)
+    the angle is the convention of :func:`_angle`."""
     rho = np.hypot(v_par, v_perp)
-    theta = _angle(v_par, v_perp, env)
+    theta = _angle(v_par, v_perp, env, hold)
     radial = (rho >= env.rho_lo - tol) & (rho <= env.rho_hi + tol)
     angular = (theta >= env.theta_lo - tol) & (theta <= env.theta_hi + tol)
     return radial & (angular | (rho <= tol))
@@ -161,7 +173,7 @@ def clamp_force(f_par, f_perp, u_prev, r_prev, params: GuidanceParams, return_in
                                                                               np.where(too_slow, vq_b, vq))))
 
     # --- Table 3, second block: if (87) or (88) is violated ---
-    theta = _angle(vp, vq, env)
+    theta = _angle(vp, vq, env, params.hold_speed)
     over = theta > env.theta_hi + ADMISSIBLE_TOL
     under = theta < env.theta_lo - ADMISSIBLE_TOL
     angular = (over | under) & (np.hypot(vp, vq) > 0.0)
@@ -174,8 +186,19 @@ def clamp_force(f_par, f_perp, u_prev, r_prev, params: GuidanceParams, return_in
     vp = np.where(angular, vp_ang, vp)
     vq = np.where(angular, vq_ang, vq)
 
+    # --- heading hold: a V below hold_speed pointing outside the angle range (e.g. a round-off
+    # V astern when braking to rest) is turned onto the admissible angle nearest to 0 ---
+    rho2 = np.hypot(vp, vq)
+    raw = np.arctan2(vq, vp)
+    flip = ((rho2 > 0.0) & (rho2 <= params.hold_speed)
+            & ((raw < env.theta_lo - ADMISSIBLE_TOL) | (raw > env.theta_hi + ADMISSIBLE_TOL)))
+    th_hold = np.clip(0.0, env.theta_lo, env.theta_hi)
+    vp = np.where(flip, rho2 * np.cos(th_hold), vp)
+    vq = np.where(flip, rho2 * np.sin(th_hold), vq)
+    angular = angular | flip
+
     # --- guarantee: project what Table 3 left outside ---
-    projected = ~is_admissible(vp, vq, env)
+    projected = ~is_admissible(vp, vq, env, hold=params.hold_speed)
     pp, pq = project_to_sector(vp, vq, env)
     vp = np.where(projected, pp, vp)
     vq = np.where(projected, pq, vq)
@@ -204,15 +227,19 @@ def wrap_angle(a):
 
 
 def command_from_clamped(f_par, f_perp, u_prev, psi_prev, r_prev, params: GuidanceParams):
-    """(udot_c, u_c, r_c, psi_c) arrays from an admissible heading-frame f (eqs. 81-84)."""
+    """(udot_c, u_c, r_c, psi_c) arrays from an admissible heading-frame f (eqs. 81-84).
+
+    Below ``hold_speed`` the heading holds (or turns at the rate limit); udot_c is taken from
+    u+ = max(u_prev, 0), the speed the geometry uses, so that |udot_c| <= udot_max also when the
+    vehicle drifts astern."""
     T = params.T
     env = envelope(u_prev, r_prev, params)
     u = np.maximum(np.asarray(u_prev, dtype=float), 0.0)
     vp = u + T * np.asarray(f_par, dtype=float)
     vq = T * np.asarray(f_perp, dtype=float)
-    u_c = np.hypot(vp, vq)  # eq. 81
-    theta = _angle(vp, vq, env)
-    udot_c = (u_c - np.asarray(u_prev, dtype=float)) / T  # eq. 82
+    u_c = np.clip(np.hypot(vp, vq), env.rho_lo, env.rho_hi)  # eq. 81 (clip: round-off only)
+    theta = np.clip(_angle(vp, vq, env, params.hold_speed), env.theta_lo, env.theta_hi)
+    udot_c = (u_c - u) / T  # eq. 82
     r_c = theta / T  # eq. 83
     psi_c = wrap_angle(np.asarray(psi_prev, dtype=float) + theta)
     return udot_c, u_c, r_c, psi_c
@@ -261,13 +288,31 @@ def park(f_par, f_perp, u_prev, params: GuidanceParams):
     return np.where(weak, brake, f_par), np.where(weak, 0.0, f_perp)
 
 
-def condition(f, u_prev: float, psi_prev: float, r_prev: float, params: GuidanceParams) -> Command:
-    """Clamp the global-frame force f (2,) (from total_force) and form c = [udot_c u_c r_c psi_c]."""
-    f_par, f_perp = heading_frame(np.asarray(f, dtype=float).reshape(2), psi_prev)
+def _finite(a) -> np.ndarray:
+    a = np.asarray(a, dtype=float)
+    return np.where(np.isfinite(a), a, 0.0)
+
+
+def condition_batch(f, u_prev, psi_prev, r_prev, params: GuidanceParams):
+    """Vectorized :func:`condition`: f (..., 2) global frame; returns (udot_c, u_c, r_c, psi_c) arrays.
+
+    Every output lies in the feasible set of the module docstring, for every input (non-finite
+    inputs are read as 0, forces above MAX_FORCE scaled down to it)."""
+    f = _finite(f)
+    mag = np.hypot(f[..., 0], f[..., 1])
+    f = f * np.minimum(1.0, MAX_FORCE / np.where(mag > 0.0, mag, 1.0))[..., None]
+    u_prev, psi_prev, r_prev = _finite(u_prev), _finite(psi_prev), _finite(r_prev)
+    f_par, f_perp = heading_frame(f, psi_prev)
     if params.park_force > 0:
         f_par, f_perp = park(f_par, f_perp, u_prev, params)
     if params.turn_speed > 0:
         f_par, f_perp = turn_around(f_par, f_perp, u_prev, params, r_prev)
     f_par, f_perp = clamp_force(f_par, f_perp, u_prev, r_prev, params)
-    udot_c, u_c, r_c, psi_c = command_from_clamped(f_par, f_perp, u_prev, psi_prev, r_prev, params)
+    return command_from_clamped(f_par, f_perp, u_prev, psi_prev, r_prev, params)
+
+
+def condition(f, u_prev: float, psi_prev: float, r_prev: float, params: GuidanceParams) -> Command:
+    """Clamp the global-frame force f (2,) (from total_force) and form c = [udot_c u_c r_c psi_c]."""
+    udot_c, u_c, r_c, psi_c = condition_batch(np.asarray(f, dtype=float).reshape(2), u_prev, psi_prev,
+                                              r_prev, params)
     return Command(udot_c=float(udot_c), u_c=float(u_c), r_c=float(r_c), psi_c=float(psi_c))

@@ -72,6 +72,9 @@ class GuidanceParams:
     r_max: float = param(0.08, "rad/s", "ours (~19 m turning radius at 1.5 m/s)",
                          "maximum commanded yaw rate (eq. 87)")
     rdot_max: float = param(0.4, "rad/s^2", "ours (r_prev is the measured rate, see docs/guidance.md)", "maximum commanded yaw acceleration (eq. 88)")
+    hold_speed: float = param(1e-3, "m/s", "ours (issue 11: parking heading reversal)",
+                              "below this commanded speed |V| the direction of V is meaningless: the "
+                              "heading holds (or turns at the rate limit) instead of following atan2")
     u_min: float = param(0.0, "m/s", "ours (not in the chapter; 0 = eqs. 85-88)",
                          "minimum commanded speed, approached at udot_max, so that the vehicle can "
                          "always turn; 0 gives the chapter's set (85-88) exactly")
@@ -101,7 +104,7 @@ class GuidanceParams:
                 raise ValueError(f"GuidanceParams.{name} must be a positive finite number, got {value!r}")
         if not self.rotor_switch_ratio >= 1.0:
             raise ValueError(f"GuidanceParams.rotor_switch_ratio must be >= 1, got {self.rotor_switch_ratio}")
-        for name in ("A_r", "rotor_group_gap", "safety_radius", "u_min", "rotor_align_tol", "damping", "turn_speed",
+        for name in ("A_r", "rotor_group_gap", "hold_speed", "safety_radius", "u_min", "rotor_align_tol", "damping", "turn_speed",
                      "turn_force_min", "turn_side_keep", "waypoint_group_radius", "park_force",
                      "unpark_factor", "rest_speed"):
             value = getattr(self, name)
