@@ -14,8 +14,8 @@ import time
 from pathlib import Path
 
 from config.scenario import VehicleSpec, builtin_scenario, load_scenario
-from world.inprocess import run_inprocess
-from world.launcher import launch
+from world.runtime.inprocess import run_inprocess
+from world.runtime.launcher import launch
 
 
 def fleet(n: int, sim_s: float):

@@ -27,7 +27,7 @@ from vehicle.guidance.ideal_point import IdealPointParams, random_release, simul
 from vehicle.guidance.lattice import classify_formation, lattice_errors  # noqa: E402
 from vehicle.guidance.params import GuidanceParams  # noqa: E402
 from vehicle.guidance.potentials import obstacle_magnitude  # noqa: E402
-from world.obstacles import Rectangle  # noqa: E402
+from comms.obstacles import Rectangle  # noqa: E402
 
 LATTICE = {"square", "line", "T", "L", "S"}
 

@@ -32,6 +32,7 @@ import msgpack
 import numpy as np
 
 from comms import auth
+from comms.obstacles import WIRE_FIELDS
 
 SCHEMA_VERSION = 1
 MAX_BYTES = 65536
@@ -223,25 +224,14 @@ class _Bool:
         raise MessageError("schema", f"{name} must be a bool")
 
 
-# Light obstacle schema (kept local: comms must not import world/). Positive sizes; any heading.
-OBSTACLE_FIELDS: dict[str, tuple[tuple[str, bool], ...]] = {
-    # kind: ((field, must_be_positive), ...)
-    "circle": (("cx", False), ("cy", False), ("radius", True)),
-    "rectangle": (("cx", False), ("cy", False), ("half_length", True), ("half_breadth", True),
-                  ("heading", False)),
-    "ellipse": (("cx", False), ("cy", False), ("semi_major", True), ("semi_minor", True),
-                ("heading", False)),
-}
-
-
 def _obstacle(v: Any, name: str, strict: bool) -> dict[str, Any]:
     if not strict and not isinstance(v, Mapping) and hasattr(v, "to_dict"):
         v = v.to_dict()
     m = _map(v, name, strict)
     kind = m.get("kind")
-    if type(kind) is not str or kind not in OBSTACLE_FIELDS:
-        raise MessageError("schema", f"{name}.kind must be one of {sorted(OBSTACLE_FIELDS)}")
-    spec = OBSTACLE_FIELDS[kind]
+    if type(kind) is not str or kind not in WIRE_FIELDS:
+        raise MessageError("schema", f"{name}.kind must be one of {sorted(WIRE_FIELDS)}")
+    spec = WIRE_FIELDS[kind]
     allowed = {"kind", "id"} | {f for f, _ in spec}
     extra = set(m) - allowed
     if extra:
@@ -320,7 +310,7 @@ class Estimate(Message):
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
 class Sensing(Message):
-    """Obstacles the world reports to one vehicle at tick ``k`` (dicts of the light schema)."""
+    """Obstacles the world reports to one vehicle at tick ``k`` (wire form of comms.obstacles)."""
 
     TYPE: ClassVar[str] = "sensing"
     k: int

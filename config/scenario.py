@@ -5,7 +5,7 @@ Format (every section optional except ``[[vehicles]]``; unknown keys are errors)
     [run]        name, seed, description
     [mission]    waypoint = [x, y] (m, NED), depth_m
     [[vehicles]] id, position = [x, y], depth_m, heading_deg, speed
-    [[obstacles]] kind = "circle" | "rectangle" | "ellipse" and its fields (see world/obstacles.py)
+    [[obstacles]] kind = "circle" | "rectangle" | "ellipse" and its fields (see comms/obstacles.py)
     [[faults]]   vehicle, channels = ["x", "y"], start_s, duration_s      (forced sensor fault bursts)
     [clock] [world] [plant] [measurement_noise] [process_noise] [estimator] [control]
     [guidance] [peers] [channel] [logging] [zenoh]    -> the parameter dataclasses, see SECTIONS
@@ -39,7 +39,7 @@ SECTIONS: dict[str, str] = {
     "guidance": "vehicle.guidance.params:GuidanceParams",
     "peers": "vehicle.peers:PeerParams",
     "channel": "comms.channel:ChannelParams",
-    "logging": "world.runlog:LogParams",
+    "logging": "comms.runlog:LogParams",
     "zenoh": "comms.zenoh_config:ZenohParams",
 }
 
@@ -122,7 +122,7 @@ class Scenario:
     run: RunInfo
     mission: Mission
     vehicles: tuple[VehicleSpec, ...]
-    obstacles: tuple[Any, ...]          # world.obstacles shapes
+    obstacles: tuple[Any, ...]          # comms.obstacles shapes
     faults: tuple[FaultSpec, ...] = ()
     blocks: dict[str, Any] = field(default_factory=dict)   # section name -> parameter dataclass
     source: str = ""
@@ -206,7 +206,7 @@ def parse_scenario(doc: dict, *, file: str = "<scenario>") -> Scenario:
     if len(set(ids)) != len(ids):
         raise ConfigError(file, "vehicles", f"ids must be unique, got {ids}")
 
-    from world.obstacles import obstacle_from_dict
+    from comms.obstacles import obstacle_from_dict
     obstacles = []
     for i, t in enumerate(_array_of_tables(doc, "obstacles", file)):
         try:

@@ -5,7 +5,7 @@ from pathlib import Path
 
 import numpy as np
 
-from world.runlog import load_run
+from world.analysis.rundata import load_run
 
 
 def trajectories(run_dir: Path) -> dict[int, dict[str, np.ndarray]]:

@@ -30,7 +30,7 @@ def test_bad_scenario_is_refused_with_one_clear_line(case, tmp_path):
     bad = tmp_path / f"{case}.toml"
     bad.write_text(text)
     out = tmp_path / "run"
-    proc = subprocess.run([sys.executable, "-m", "world.cli", "run", str(bad), "--out", str(out)],
+    proc = subprocess.run([sys.executable, "-m", "world.runtime.cli", "run", str(bad), "--out", str(out)],
                           capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2, proc.stderr
     lines = [l for l in proc.stderr.splitlines() if l.strip()]
@@ -55,7 +55,7 @@ def test_a_run_folder_with_logs_is_not_reused(tmp_path):
     out = tmp_path / "run"
     (out / "logs").mkdir(parents=True)
     (out / "logs" / "world.msgpack").write_bytes(b"")
-    proc = subprocess.run([sys.executable, "-m", "world.cli", "run", "sim1", "--out", str(out)],
+    proc = subprocess.run([sys.executable, "-m", "world.runtime.cli", "run", "sim1", "--out", str(out)],
                           capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2 and "already holds a run" in proc.stderr, proc.stderr
     assert sorted(p.name for p in (out / "logs").iterdir()) == ["world.msgpack"]

@@ -17,9 +17,9 @@ from comms.messages import Estimate, encode
 from comms.session import open_session
 from comms.zenoh_config import build_config
 from fleet_util import max_difference, trajectories
-from world.inprocess import run_inprocess
-from world.launcher import launch
-from world.runlog import load_run
+from world.runtime.inprocess import run_inprocess
+from world.runtime.launcher import launch
+from world.analysis.rundata import load_run
 
 pytestmark = pytest.mark.system
 

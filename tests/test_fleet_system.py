@@ -1,6 +1,6 @@
 """System tests: real OS processes over real zenoh sessions (issue 5).
 
-Each test launches the world and one process per vehicle with ``world.launcher.launch`` and waits
+Each test launches the world and one process per vehicle with ``world.runtime.launcher.launch`` and waits
 on the processes' own events (the launcher returns when the world has ended); nothing sleeps.
 """
 from __future__ import annotations
@@ -10,8 +10,8 @@ import json
 import pytest
 
 from fleet_util import max_difference, trajectories
-from world.inprocess import run_inprocess
-from world.launcher import launch
+from world.runtime.inprocess import run_inprocess
+from world.runtime.launcher import launch
 
 pytestmark = pytest.mark.system
 
@@ -60,7 +60,7 @@ def test_ctrl_c_stops_the_whole_fleet_cleanly(tmp_path):
     import subprocess
     import sys
     out = tmp_path / "run"
-    proc = subprocess.Popen([sys.executable, "-m", "world.cli", "run", "sim1", "--out", str(out)],
+    proc = subprocess.Popen([sys.executable, "-m", "world.runtime.cli", "run", "sim1", "--out", str(out)],
                             stderr=subprocess.PIPE, text=True)
     try:
         for line in proc.stderr:                 # wait for the first progress line

@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from world.metrics import arrival_time, compute_metrics, formation_errors
-from world.runlog import LogParams, LogWriter, vehicle_log_path, world_log_path
+from world.analysis.metrics import arrival_time, compute_metrics, formation_errors
+from comms.runlog import LogParams, LogWriter, vehicle_log_path, world_log_path
 
 F = 30.0
 WP = (500.0, 0.0)

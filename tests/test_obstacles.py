@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from config.seeding import rng
-from world.obstacles import (Circle, Ellipse, PackedObstacles, Rectangle, obstacle_from_dict,
+from comms.obstacles import (Circle, Ellipse, PackedObstacles, Rectangle, obstacle_from_dict,
                              pack_obstacles)
 
 

@@ -12,7 +12,7 @@ from vehicle.guidance.potentials import (obstacle_force, obstacle_magnitude, obs
                                          saturation_distance, vertex_force, vertex_magnitude,
                                          vertex_potential, waypoint_force, waypoint_magnitude,
                                          waypoint_potential)
-from world.obstacles import Circle, Ellipse, Rectangle
+from comms.obstacles import Circle, Ellipse, Rectangle
 
 P = unit_test_params()  # explicit gains, see tests/guidance_params.py
 H = 1e-5  # central-difference step (m)

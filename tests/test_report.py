@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from test_metrics import make_run
-from world.obstacles import obstacle_from_dict
-from world.report import FIGURES, obstacle_outline, write_report
+from comms.obstacles import obstacle_from_dict
+from world.analysis.report import FIGURES, obstacle_outline, write_report
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 

@@ -12,7 +12,7 @@ from vehicle.guidance.field import total_force_batch
 from vehicle.guidance.ideal_point import IdealPointParams, simulate_fleets
 from vehicle.guidance.potentials import obstacle_magnitude
 from vehicle.guidance.rotor import rotor_force
-from world.obstacles import Circle, Ellipse, Rectangle, pack_obstacles
+from comms.obstacles import Circle, Ellipse, Rectangle, pack_obstacles
 
 P = unit_test_params()  # explicit gains, see tests/guidance_params.py
 NO_ROTOR = dataclasses.replace(P, A_r=0.0)

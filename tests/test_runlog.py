@@ -1,6 +1,6 @@
 import numpy as np
 
-from world.runlog import LogParams, LogWriter, load_log, read_records
+from comms.runlog import LogParams, LogWriter, load_log, read_records
 
 
 def test_records_round_trip_with_numpy(tmp_path):

@@ -1,14 +1,14 @@
 """End to end: the chapter's two scenarios with the default (full-fidelity) fleet, seed 1, in one
-process; the success criteria of world.metrics (sec. 6 outcomes) computed from logged ground truth.
+process; the success criteria of world.analysis.metrics (sec. 6 outcomes) computed from logged ground truth.
 One run per scenario (module-scoped fixture)."""
 from __future__ import annotations
 
 import pytest
 
 from config.scenario import builtin_scenario, load_scenario
-from world.inprocess import run_inprocess
-from world.launcher import prepare_run_dir
-from world.metrics import compute_metrics
+from world.runtime.inprocess import run_inprocess
+from world.runtime.launcher import prepare_run_dir
+from world.analysis.metrics import compute_metrics
 
 
 def _run(name: str, run_dir):

@@ -4,8 +4,8 @@ from __future__ import annotations
 import numpy as np
 
 from config.scenario import FaultSpec
-from world.inprocess import run_inprocess
-from world.runlog import load_run
+from world.runtime.inprocess import run_inprocess
+from world.analysis.rundata import load_run
 
 
 def test_usbl_storm_widens_own_and_peer_beliefs_and_the_fleet_completes(short_sim1, tmp_path):

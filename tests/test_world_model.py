@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from world.model import WorldParams, WorldTracker, clearances, pair_separations, sensed
-from world.obstacles import Circle, Rectangle
+from comms.obstacles import Circle, Rectangle
 
 
 def _x(x, y, u=0.0):

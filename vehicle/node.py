@@ -22,11 +22,11 @@ from pathlib import Path
 from comms import keys
 from comms.inbox import Inbox
 from comms.messages import Ack, Telemetry, Truth, encode
+from comms.obstacles import obstacles_from_wire
+from comms.runlog import LogWriter, vehicle_log_path
 from comms.session import Mailbox, declare_publisher, signals_to_mail, open_session, wait_matching
 from comms.zenoh_config import build_config
 from vehicle.agent import VehicleAgent
-from world.core import obstacles_from_sensing
-from world.runlog import LogWriter, vehicle_log_path
 
 
 class VehicleNode:
@@ -126,7 +126,7 @@ class VehicleNode:
             return
         agent = self.agent
         sensing = self.sensing.pop(tick.k)
-        agent.start_tick(obstacles_from_sensing(sensing.obstacles), tick.alive)
+        agent.start_tick(obstacles_from_wire(sensing.obstacles), tick.alive)
         for sender in sorted(tick.counts):
             if sender == self.id or sender not in tick.alive:
                 continue

@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from comms.messages import Sensing, Tick
+from comms.obstacles import to_wire
 from vehicle.agent import initial_state
 from world.clock import tick_time
 from world.model import WorldTracker, sensed
@@ -21,7 +22,7 @@ class WorldCore:
         self.log = log or (lambda kind, **f: None)
         self.obstacles = list(scenario.obstacles)
         self.obstacle_dicts = [ob.to_dict() for ob in self.obstacles]
-        self.obstacle_wire = [obstacle_to_wire(ob, i) for i, ob in enumerate(self.obstacles)]
+        self.obstacle_wire = [to_wire(ob, i) for i, ob in enumerate(self.obstacles)]
         wp = scenario.world
         radius = wp.arrival_radius_m or 3.0 * scenario.guidance.f
         self.tracker = WorldTracker(ids=list(scenario.ids), arrival_radius=radius,
@@ -95,21 +96,3 @@ class WorldCore:
         self.log("world_end", **s)
         return s
 
-
-def obstacle_to_wire(ob, ident: int) -> dict:
-    """An obstacle as a :class:`Sensing` entry: flat floats (``cx``, ``cy``, sizes) and its ``id``."""
-    d = ob.to_dict()
-    cx, cy = d.pop("center")
-    return {"kind": d.pop("kind"), "cx": float(cx), "cy": float(cy),
-            **{k: float(v) for k, v in d.items()}, "id": ident}
-
-
-def obstacles_from_sensing(entries) -> list:
-    """Obstacle shapes from the entries of a :class:`Sensing` message."""
-    from world.obstacles import obstacle_from_dict
-    out = []
-    for e in entries:
-        d = {k: v for k, v in e.items() if k not in ("id", "cx", "cy")}
-        d["center"] = (e["cx"], e["cy"])
-        out.append(obstacle_from_dict(d))
-    return out

@@ -19,11 +19,11 @@ import numpy as np
 from comms import keys
 from comms.inbox import Inbox
 from comms.messages import encode
+from comms.runlog import LogWriter, world_log_path
 from comms.session import Mailbox, declare_publisher, signals_to_mail, wait_matching
 from comms.zenoh_config import build_config
 from world.clock import Pacer
 from world.core import WorldCore
-from world.runlog import LogWriter, world_log_path
 
 import zenoh
 

@@ -16,7 +16,7 @@ from vehicle.guidance.lattice import lattice_forces
 from vehicle.guidance.params import GuidanceParams
 from vehicle.guidance.potentials import obstacle_force, waypoint_force
 from vehicle.guidance.rotor import rotor_forces
-from world.obstacles import Obstacle, PackedObstacles, pack_obstacles
+from comms.obstacles import Obstacle, PackedObstacles, pack_obstacles
 
 
 @dataclass(frozen=True)

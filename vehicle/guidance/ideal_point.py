@@ -91,7 +91,7 @@ def simulate_fleets(positions, guidance, point: IdealPointParams, steps: int, wa
     (n_records, R, n, 2)).
     """
     from vehicle.guidance.field import total_force_batch  # local: keeps this module plant-free
-    from world.obstacles import pack_obstacles
+    from comms.obstacles import pack_obstacles
 
     x0 = np.asarray(positions, dtype=float)
     R, n, _ = x0.shape

@@ -11,7 +11,7 @@ from __future__ import annotations
 import os
 import time
 from collections import defaultdict
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import msgpack
@@ -155,31 +155,9 @@ def load_log(path: Path) -> ProcessLog:
     return ProcessLog(name=Path(path).stem, by_kind=dict(by_kind), unread_bytes=contents.unread_bytes)
 
 
-@dataclass
-class RunLogs:
-    run_dir: Path
-    world: ProcessLog | None
-    vehicles: dict[int, ProcessLog] = field(default_factory=dict)
-
-
 def vehicle_log_path(run_dir: Path, vid: int) -> Path:
     return Path(run_dir) / "logs" / f"vehicle-{vid}.msgpack"
 
 
 def world_log_path(run_dir: Path) -> Path:
     return Path(run_dir) / "logs" / "world.msgpack"
-
-
-def load_run(run_dir: Path) -> RunLogs:
-    """Load every process log of a run folder."""
-    run_dir = Path(run_dir)
-    wpath = world_log_path(run_dir)
-    world = load_log(wpath) if wpath.exists() else None
-    vehicles = {}
-    for p in sorted((run_dir / "logs").glob("vehicle-*.msgpack")):
-        try:
-            vid = int(p.stem.split("-", 1)[1])
-        except ValueError:
-            continue
-        vehicles[vid] = load_log(p)
-    return RunLogs(run_dir=run_dir, world=world, vehicles=vehicles)

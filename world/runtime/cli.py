@@ -35,7 +35,7 @@ def _load(name: str, seed: int | None):
 
 def cmd_run(args) -> int:
     scenario = _load(args.scenario, args.seed)
-    from world.launcher import default_run_dir
+    from world.runtime.launcher import default_run_dir
     run_dir = Path(args.out) if args.out else default_run_dir(scenario)
     print(f"auvfleet: {scenario.run.name}, seed {scenario.seed}, {len(scenario.vehicles)} vehicles, "
           f"{'in-process' if args.inprocess else 'one process per vehicle over zenoh'} -> {run_dir}",
@@ -43,7 +43,7 @@ def cmd_run(args) -> int:
     if args.inprocess:
         record = run_inprocess_cli(scenario, run_dir, quiet=args.quiet)
     else:
-        from world.launcher import launch
+        from world.runtime.launcher import launch
         record = launch(scenario, run_dir, quiet=args.quiet)
     print(f"auvfleet: {record['status']}: {record.get('stop_reason')} after {record['wall_s']:.1f} s wall",
           file=sys.stderr)
@@ -58,8 +58,8 @@ def cmd_run(args) -> int:
 
 
 def run_inprocess_cli(scenario, run_dir: Path, quiet: bool = False) -> dict:
-    from world.inprocess import run_inprocess
-    from world.launcher import Progress, prepare_run_dir
+    from world.runtime.inprocess import run_inprocess
+    from world.runtime.launcher import Progress, prepare_run_dir
     prepare_run_dir(scenario, run_dir, "inprocess", {"mode": "inprocess"})
     prog = None if quiet else Progress()
     t0 = time.monotonic()
@@ -84,7 +84,7 @@ def run_inprocess_cli(scenario, run_dir: Path, quiet: bool = False) -> dict:
 
 def _report(run_dir: Path) -> None:
     try:
-        from world.report import write_report
+        from world.analysis.report import write_report
     except ImportError:
         return
     out = write_report(run_dir)
@@ -101,7 +101,7 @@ def cmd_report(args) -> int:
 
 
 def cmd_sweep(args) -> int:
-    from world.sweep import run_sweep
+    from world.runtime.sweep import run_sweep
     return run_sweep(Path(args.experiment), out=Path(args.out) if args.out else None, jobs=args.jobs)
 
 
@@ -154,7 +154,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     except Exception as exc:
-        from world.launcher import RunDirInUse
+        from world.runtime.launcher import RunDirInUse
         if isinstance(exc, RunDirInUse):
             print(f"error: {exc}", file=sys.stderr)
             return 2

@@ -1,6 +1,6 @@
 """Run metrics: what a finished (or killed) run folder says about the mission, the estimator and the comms.
 
-``compute_metrics(run_dir)`` reads the process logs (``world.runlog.load_run``), the resolved
+``compute_metrics(run_dir)`` reads the process logs (``world.analysis.rundata.load_run``), the resolved
 ``scenario.toml`` and ``run.json``/``summary.json``, and writes ``RUN_DIR/metrics.json`` (plain
 JSON: NaN and infinities become ``null``). Definitions are in ``docs/report.md``; in short:
 
@@ -34,7 +34,7 @@ from typing import Any
 import numpy as np
 
 from world.model import clearances
-from world.runlog import RunLogs, load_run
+from world.analysis.rundata import RunLogs, load_run
 
 METRICS_VERSION = 1
 FORMATION_FINAL_WINDOW_S = 60.0     # "final" formation error: mean over the last 60 s (issue 7)
@@ -76,7 +76,7 @@ def _default_f() -> float:
 def load_context(run_dir: Path, logs: RunLogs) -> RunContext:
     """Scenario facts from ``scenario.toml`` (via ``config.scenario.load_scenario``; if that fails,
     the resolved TOML is read as plain data) and the world's ``world_start`` record."""
-    from world.obstacles import obstacle_from_dict
+    from comms.obstacles import obstacle_from_dict
     ctx = RunContext()
     path = Path(run_dir) / "scenario.toml"
     doc: dict = {}

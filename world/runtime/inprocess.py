@@ -12,9 +12,10 @@ import time
 from pathlib import Path
 
 from comms.messages import decode, encode
+from comms.obstacles import obstacles_from_wire
+from comms.runlog import LogWriter, vehicle_log_path, world_log_path
 from vehicle.agent import VehicleAgent
-from world.core import WorldCore, obstacles_from_sensing
-from world.runlog import LogWriter, vehicle_log_path, world_log_path
+from world.core import WorldCore
 
 
 def run_inprocess(scenario, run_dir: Path, *, progress=None, key: bytes | None = None) -> dict:
@@ -38,7 +39,7 @@ def run_inprocess(scenario, run_dir: Path, *, progress=None, key: bytes | None =
             for vid in tick.alive:
                 agent = agents[vid]
                 sensing = decode(encode(world.sensing(vid), key), key, expect="sensing")
-                agent.start_tick(obstacles_from_sensing(sensing.obstacles), tick.alive)
+                agent.start_tick(obstacles_from_wire(sensing.obstacles), tick.alive)
                 for m in heard:
                     if m.sender != vid:
                         agent.hear(m)

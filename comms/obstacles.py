@@ -421,7 +421,37 @@ def pack_obstacles(obstacles: Iterable[Obstacle] | PackedObstacles) -> PackedObs
     )
 
 
+# --- the one wire form (Sensing entries): flat floats, the centre split into cx, cy, plus an id ---
+# kind -> ((field, must_be_positive), ...) in wire order; derived from _KINDS so the config form
+# (to_dict / obstacle_from_dict) and the wire form cannot drift apart. comms.messages validates
+# Sensing entries against it.
+WIRE_FIELDS: dict[str, tuple[tuple[str, bool], ...]] = {
+    kind: (("cx", False), ("cy", False)) + tuple((k, k != "heading") for k in required[1:] + optional)
+    for kind, (_cls, required, optional) in _KINDS.items()
+}
+
+
+def to_wire(ob: Obstacle, ident: int) -> dict:
+    """An obstacle as a :class:`comms.messages.Sensing` entry: flat floats and its ``id``."""
+    d = ob.to_dict()
+    cx, cy = d.pop("center")
+    return {"kind": d.pop("kind"), "cx": float(cx), "cy": float(cy),
+            **{k: float(v) for k, v in d.items()}, "id": ident}
+
+
+def from_wire(entry: Mapping[str, Any]) -> Obstacle:
+    """The obstacle of one Sensing entry (inverse of :func:`to_wire`, ``id`` dropped)."""
+    d = {k: v for k, v in entry.items() if k not in ("id", "cx", "cy")}
+    d["center"] = (entry["cx"], entry["cy"])
+    return obstacle_from_dict(d)
+
+
+def obstacles_from_wire(entries: Iterable[Mapping[str, Any]]) -> list[Obstacle]:
+    """Obstacle shapes from the entries of a Sensing message."""
+    return [from_wire(e) for e in entries]
+
 __all__ = ["Circle", "Rectangle", "Ellipse", "Obstacle", "obstacle_from_dict", "PackedObstacles",
            "pack_obstacles", "circle_distance_normal", "rectangle_distance_normal",
-           "ellipse_distance_normal", "ellipse_closest_point"]
+           "ellipse_distance_normal", "ellipse_closest_point", "WIRE_FIELDS", "to_wire", "from_wire",
+           "obstacles_from_wire"]
 

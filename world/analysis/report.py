@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from world.metrics import IPSI, IU, IX, IY, Analysis, analyze, plain, wrap, write_metrics
+from world.analysis.metrics import IPSI, IU, IX, IY, Analysis, analyze, plain, wrap, write_metrics
 
 FIG_DPI = 110
 REASON_STYLE = {   # rx reason -> (marker, colour, label)
@@ -35,7 +35,7 @@ def _plt():
 
 
 def obstacle_outline(d: dict, n: int = 120) -> np.ndarray:
-    """``(n, 2)`` boundary points (x north, y east) of an obstacle dict (world/obstacles.py format)."""
+    """``(n, 2)`` boundary points (x north, y east) of an obstacle dict (comms/obstacles.py format)."""
     kind = d["kind"]
     c = np.asarray(d["center"], float)
     h = float(d.get("heading", 0.0))

@@ -235,9 +235,9 @@ Runner = Callable[[Any, Path], dict]   # (scenario, run_dir) -> run record (with
 
 
 def launch_runner(stop: threading.Event) -> Runner:
-    """Each run a real multi-process fleet (``world.launcher.launch``), stoppable via ``stop``."""
+    """Each run a real multi-process fleet (``world.runtime.launcher.launch``), stoppable via ``stop``."""
     def run(scenario, run_dir: Path) -> dict:
-        from world.launcher import launch
+        from world.runtime.launcher import launch
 
         def on_event(_ev, _sup=None):
             if stop.is_set():
@@ -247,10 +247,10 @@ def launch_runner(stop: threading.Event) -> Runner:
 
 
 def inprocess_runner(stop: threading.Event) -> Runner:
-    """Each run inside this process (``world.inprocess.run_inprocess``); for quick tests."""
+    """Each run inside this process (``world.runtime.inprocess.run_inprocess``); for quick tests."""
     def run(scenario, run_dir: Path) -> dict:
-        from world.inprocess import run_inprocess
-        from world.launcher import prepare_run_dir
+        from world.runtime.inprocess import run_inprocess
+        from world.runtime.launcher import prepare_run_dir
         prepare_run_dir(scenario, run_dir, "inprocess", {"mode": "inprocess"})
         t0 = time.monotonic()
 
@@ -283,7 +283,7 @@ def completed_metrics(run_dir: Path) -> dict | None:
 
 def execute(spec: RunSpec, run_dir: Path, runner: Runner, report: bool = False) -> RunResult:
     """Run one spec in a fresh ``run_dir`` and compute its metrics (never raises)."""
-    from world.metrics import compute_metrics, write_metrics
+    from world.analysis.metrics import compute_metrics, write_metrics
     if run_dir.exists():
         shutil.rmtree(run_dir)       # a stale partial run: its logs would be appended to
     run_dir.mkdir(parents=True)
@@ -305,7 +305,7 @@ def execute(spec: RunSpec, run_dir: Path, runner: Runner, report: bool = False) 
         write_metrics(run_dir, metrics)
     if report and status == "completed":
         try:
-            from world.report import write_report
+            from world.analysis.report import write_report
             write_report(run_dir)
         except Exception as exc:      # the metrics are what the sweep needs
             print(f"sweep: report of {run_dir} failed: {exc}", file=sys.stderr)
