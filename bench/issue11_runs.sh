@@ -7,5 +7,6 @@ py=${PYTHON:-/work/main/.venv/bin/python}
 for sc in sim1 sim2; do for s in $(seq 1 20); do echo "$sc $s"; done; done |
   xargs -P 2 -n 2 sh -c '
     d="$1/$3-$4"; [ -f "$d/summary.json" ] && exit 0; rm -rf "$d"
-    cd "$0" && PYTHONPATH="$0" nice -n 10 "$2" -m world.cli run "$3" --seed "$4" --inprocess \
+    cli=world.cli; [ -d "$0/world/runtime" ] && cli=world.runtime.cli
+    cd "$0" && PYTHONPATH="$0" nice -n 10 "$2" -m $cli run "$3" --seed "$4" --inprocess \
       --no-report --quiet --out "$d" > "$d.log" 2>&1' "$src" "$out" "$py"

@@ -18,7 +18,7 @@ from vehicle.guidance.field import total_force, total_force_batch
 from vehicle.guidance.ideal_point import IdealPointParams, simulate_fleets
 from vehicle.guidance.params import GuidanceParams
 from vehicle.guidance.rotor import RotorState, obstacle_groups, rotor_forces
-from world.obstacles import Circle, Ellipse, Rectangle, pack_obstacles
+from comms.obstacles import Circle, Ellipse, Rectangle, pack_obstacles
 
 pytestmark = pytest.mark.unit
 

@@ -15,8 +15,8 @@ import numpy as np
 from vehicle.guidance.lattice import lattice_forces
 from vehicle.guidance.params import GuidanceParams
 from vehicle.guidance.potentials import obstacle_force, waypoint_force
+from comms.obstacles import Obstacle, PackedObstacles, pack_obstacles
 from vehicle.guidance.rotor import RotorState, rotor_forces
-from world.obstacles import Obstacle, PackedObstacles, pack_obstacles
 
 
 @dataclass(frozen=True)

@@ -35,7 +35,7 @@ import numpy as np
 
 from vehicle.guidance.params import GuidanceParams
 from vehicle.guidance.potentials import obstacle_magnitude
-from world.obstacles import PackedObstacles
+from comms.obstacles import PackedObstacles
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
