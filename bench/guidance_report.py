@@ -1,6 +1,6 @@
 """Measured figures of the virtual-potential guidance (issue 4), printed; PNGs with --png DIR.
 
-    .venv/bin/python bench/guidance_report.py [--png DIR] [--seeds N]
+    .venv/bin/python bench/guidance_report.py [--png DIR] [--seeds N] [--unit-gains] [--only rotor,conditioning]
 
 1. lattice: 20 seeded random releases of 4 ideal points within 3 f of each other, no way-point;
    shapes reached and lattice error (distance to the nearest vertex of another point's cell);
@@ -199,13 +199,24 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--png", type=pathlib.Path, default=None, help="folder for PNG figures")
     ap.add_argument("--seeds", type=int, default=5, help="seeds of 20 releases for the histogram")
+    ap.add_argument("--unit-gains", action="store_true",
+                    help="the unit tests' gains (tests/guidance_params.py), as docs/guidance.md's figures")
+    ap.add_argument("--only", default="lattice,rotor,conditioning", help="comma-separated sections")
     args = ap.parse_args(argv)
     if args.png is not None:
         args.png.mkdir(parents=True, exist_ok=True)
     p = GuidanceParams()
-    lattice_report(p, args.seeds, args.png)
-    rotor_report(p, args.png)
-    conditioning_report(p)
+    if args.unit_gains:
+        sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1] / "tests"))
+        from guidance_params import unit_test_params
+        p = unit_test_params()
+    only = set(args.only.split(","))
+    if "lattice" in only:
+        lattice_report(p, args.seeds, args.png)
+    if "rotor" in only:
+        rotor_report(p, args.png)
+    if "conditioning" in only:
+        conditioning_report(p)
     return 0
 
 
