@@ -19,8 +19,8 @@ from pathlib import Path
 import numpy as np
 
 try:
-    from world.analysis.metrics import compute_metrics  # after the house move
     from comms.runlog import load_run
+    from world.analysis.metrics import compute_metrics  # after the house move
 except ImportError:  # pragma: no cover - before it
     from world.metrics import compute_metrics
     from world.runlog import load_run

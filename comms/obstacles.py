@@ -19,8 +19,9 @@ from __future__ import annotations
 
 import functools
 import math
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Iterable, Mapping, Sequence, Union
+from typing import Any, Union
 
 import numpy as np
 
@@ -557,8 +558,21 @@ def obstacles_from_wire(entries: Iterable[Mapping[str, Any]]) -> list[Obstacle]:
     """Obstacle shapes from the entries of a Sensing message."""
     return [from_wire(e) for e in entries]
 
-__all__ = ["Circle", "Rectangle", "Ellipse", "Obstacle", "obstacle_from_dict", "PackedObstacles",
-           "pack_obstacles", "circle_distance_normal", "rectangle_distance_normal",
-           "ellipse_distance_normal", "ellipse_closest_point", "WIRE_FIELDS", "to_wire", "from_wire",
-           "obstacles_from_wire"]
+__all__ = [
+    "WIRE_FIELDS",
+    "Circle",
+    "Ellipse",
+    "Obstacle",
+    "PackedObstacles",
+    "Rectangle",
+    "circle_distance_normal",
+    "ellipse_closest_point",
+    "ellipse_distance_normal",
+    "from_wire",
+    "obstacle_from_dict",
+    "obstacles_from_wire",
+    "pack_obstacles",
+    "rectangle_distance_normal",
+    "to_wire",
+]
 

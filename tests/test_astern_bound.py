@@ -10,7 +10,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from vehicle.control import Command, ControllerGains, ControllerState, autopilot, speed_control
+from vehicle.control import (
+    Command,
+    ControllerGains,
+    ControllerState,
+    autopilot,
+    speed_control,
+)
 from vehicle.dynamics import AUVParams, derivative
 from vehicle.integrator import rk4_step
 from vehicle.state import U, Z

@@ -16,11 +16,11 @@ import math
 
 import numpy as np
 import pytest
+from guidance_params import unit_test_params
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from config.seeding import rng
-from guidance_params import unit_test_params
 from vehicle.guidance import GuidanceParams, condition
 from vehicle.guidance.conditioning import condition_batch, envelope
 

@@ -13,8 +13,8 @@ from decimal import Decimal, getcontext
 import numpy as np
 import pytest
 
-from config.seeding import rng
 from comms.obstacles import Ellipse, ellipse_distance_normal, pack_obstacles
+from config.seeding import rng
 
 pytestmark = pytest.mark.unit
 

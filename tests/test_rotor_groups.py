@@ -12,13 +12,13 @@ import dataclasses
 
 import numpy as np
 import pytest
-
 from guidance_params import unit_test_params
+
+from comms.obstacles import Circle, Ellipse, Rectangle, pack_obstacles
 from vehicle.guidance.field import total_force, total_force_batch
 from vehicle.guidance.ideal_point import IdealPointParams, simulate_fleets
 from vehicle.guidance.params import GuidanceParams
-from vehicle.guidance.rotor import RotorState, obstacle_groups, rotor_forces
-from comms.obstacles import Circle, Ellipse, Rectangle, pack_obstacles
+from vehicle.guidance.rotor import obstacle_groups, rotor_forces
 
 pytestmark = pytest.mark.unit
 
@@ -79,7 +79,7 @@ def test_members_share_one_side_at_a_junction():
     """At the junction of two circles the old rule's two rotors pushed towards each other."""
     wall = WALLS["2 circles"]
     x = np.array([-25.0, 1.0])  # in front of the junction, slightly on the +y half
-    f, st, d, n = _sigmas(x, wall)
+    f, st, _, n = _sigmas(x, wall)
     assert np.all(st.sides[0] == -1.0)  # both members: go round on +y (the shorter way)
     total = f[0].sum(axis=0)
     assert total[1] > 0.5 * np.abs(f[0, :, 1]).sum()  # the members' lateral pushes add up
@@ -129,7 +129,7 @@ def test_total_force_threads_the_state_and_stays_stateless_without_it():
     f1, parts1 = total_force(np.array([-40.0, -2.0]), v, WP, wall, np.zeros((0, 2)), P,
                              rotor_state=parts0.rotor_state)
     assert np.all(parts1.rotor_state.sides == -1.0)  # kept
-    fb, pb = total_force_batch(np.array([[-40.0, -2.0]]), v[None], WP, wall, np.zeros((1, 0, 2)), P)
+    _, pb = total_force_batch(np.array([[-40.0, -2.0]]), v[None], WP, wall, np.zeros((1, 0, 2)), P)
     assert np.all(pb.rotor_state.sides == 1.0)  # decided afresh
     assert np.all(np.isfinite(f0)) and np.all(np.isfinite(f1))
 
@@ -151,3 +151,20 @@ def test_u_pocket_is_still_a_trap():
                                  waypoint=WP, obstacles=[bottom, *arms], record_every=10)
     d_wp = np.linalg.norm(traj[:, :, 0] - WP, axis=-1)
     assert np.all(d_wp.min(axis=0) < 5.0)
+
+
+def test_support_half_widths_and_gaps_match_the_boundary():
+    obs = [Circle((3.0, -2.0), 7.0), Rectangle((40.0, 5.0), 12.0, 3.0, 0.7),
+           Ellipse((-30.0, 10.0), 20.0, 4.0, -1.1)]
+    packed = pack_obstacles(obs)
+    b = packed.boundary_samples(4096)  # (K, S, 2)
+    th = np.linspace(-np.pi, np.pi, 37)
+    e = np.stack((np.cos(th), np.sin(th)), -1)  # (37, 2)
+    hw = packed.half_widths(e)  # (37, K)
+    proj = np.einsum("ksj,dj->dks", b - packed.centers[:, None, :], e).max(axis=-1)  # (37, K)
+    assert np.all(hw >= proj - 1e-9) and np.allclose(hw, proj, atol=0.02)
+    two = pack_obstacles([Circle((0.0, 0.0), 5.0), Circle((20.0, 0.0), 5.0), Circle((26.0, 0.0), 3.0)])
+    g = two.gaps()
+    assert g[0, 1] == pytest.approx(10.0, abs=1e-3) and g[1, 2] == pytest.approx(-2.0, abs=1e-3)
+    assert np.array_equal(g, g.T) and np.all(np.diag(g) == 0.0)
+    assert pack_obstacles([Circle((0.0, 0.0), 5.0)]) is pack_obstacles((Circle((0.0, 0.0), 5.0),))  # cached

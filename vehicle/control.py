@@ -14,7 +14,7 @@ import numpy as np
 
 from config.fields import param
 from vehicle.dynamics import AUVParams
-from vehicle.state import PSI, Q, R, THETA, U, V, Z
+from vehicle.state import PSI, THETA, Q, R, U, V, Z
 
 _CH = "sec. 4.2"
 

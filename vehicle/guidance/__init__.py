@@ -12,5 +12,12 @@ from vehicle.guidance.conditioning import clamp_force, condition, envelope
 from vehicle.guidance.field import ForceParts, total_force, total_force_batch
 from vehicle.guidance.params import GuidanceParams
 
-__all__ = ["GuidanceParams", "total_force", "total_force_batch", "ForceParts", "condition",
-           "clamp_force", "envelope"]
+__all__ = [
+           "ForceParts",
+           "GuidanceParams",
+           "clamp_force",
+           "condition",
+           "envelope",
+           "total_force",
+           "total_force_batch",
+]

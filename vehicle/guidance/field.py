@@ -7,15 +7,15 @@ written without divisions that vanish at their centres.
 """
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass, field
-from typing import Iterable, Optional
 
 import numpy as np
 
+from comms.obstacles import Obstacle, PackedObstacles, pack_obstacles
 from vehicle.guidance.lattice import lattice_forces
 from vehicle.guidance.params import GuidanceParams
 from vehicle.guidance.potentials import obstacle_force, waypoint_force
-from comms.obstacles import Obstacle, PackedObstacles, pack_obstacles
 from vehicle.guidance.rotor import RotorState, rotor_forces
 
 
@@ -104,7 +104,7 @@ def total_force_batch(positions, velocities, waypoint, obstacles: Iterable[Obsta
     return parts.total, parts
 
 
-def total_force(position, velocity, waypoint: Optional[np.ndarray],
+def total_force(position, velocity, waypoint: np.ndarray | None,
                 obstacles: Iterable[Obstacle] | PackedObstacles, peer_positions, params: GuidanceParams,
                 rotor_state: RotorState | None = None):
     """f_i (2,) at one vehicle and its ForceParts (each (2,)); see :func:`total_force_batch`.

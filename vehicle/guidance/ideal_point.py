@@ -11,8 +11,8 @@ Batched over points; f is held constant over each step of length dt (the guidanc
 """
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
 
@@ -42,7 +42,7 @@ class IdealPointState:
     a: np.ndarray  # (N, 2) m/s^2, lagged applied acceleration
 
     @classmethod
-    def at_rest(cls, positions) -> "IdealPointState":
+    def at_rest(cls, positions) -> IdealPointState:
         x = np.array(positions, dtype=float).reshape(-1, 2)
         return cls(x=x, v=np.zeros_like(x), a=np.zeros_like(x))
 
@@ -90,8 +90,10 @@ def simulate_fleets(positions, guidance, point: IdealPointParams, steps: int, wa
     known exactly). Returns (final positions (R, n, 2), final velocities (R, n, 2), trajectory
     (n_records, R, n, 2)).
     """
-    from vehicle.guidance.field import total_force_batch  # local: keeps this module plant-free
     from comms.obstacles import pack_obstacles
+    from vehicle.guidance.field import (
+        total_force_batch,  # local: keeps this module plant-free
+    )
 
     x0 = np.asarray(positions, dtype=float)
     R, n, _ = x0.shape

@@ -9,10 +9,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from vehicle.guidance.params import GuidanceParams
-from vehicle.guidance.potentials import (obstacle_force, obstacle_potential, vertex_force,
-                                         vertex_potential)
 from comms.obstacles import circle_distance_normal
+from vehicle.guidance.params import GuidanceParams
+from vehicle.guidance.potentials import (
+    obstacle_force,
+    obstacle_potential,
+    vertex_force,
+    vertex_potential,
+)
 
 # the four unit offsets of a square cell, global frame (sec. 3)
 CELL_OFFSETS = np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0]])

@@ -33,9 +33,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from comms.obstacles import PackedObstacles
 from vehicle.guidance.params import GuidanceParams
 from vehicle.guidance.potentials import obstacle_magnitude
-from comms.obstacles import PackedObstacles
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
