@@ -5,7 +5,7 @@
 Per scenario: success (the scenario's criteria), collisions, final formation error (fraction of f),
 and, over the parking samples (potential force below the park threshold, recomputed from the
 logged force and estimate with the parking rule of docs/guidance.md), how many command |r_c| at or
-beyond its limit r_max, beyond it, and full astern (n <= -0.99 n_max). Sim 2 also: how many
+beyond its limit r_max, beyond it, and full astern (n <= -0.99 n_max), also near rest (estimated u < 0.1 m/s). Sim 2 also: how many
 vehicles pass the first obstacle (the circle) on its east (+y) side.
 """
 from __future__ import annotations
@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 try:
-    from comms.runlog import load_run
+    from world.analysis.rundata import load_run
     from world.analysis.metrics import compute_metrics  # after the house move
 except ImportError:  # pragma: no cover - before it
     from world.metrics import compute_metrics
@@ -34,7 +34,7 @@ IU, IR, IX, IY, IPSI = 0, 5, 6, 7, 11
 
 def parking_stats(run_dir: Path) -> dict:
     logs = load_run(run_dir)
-    out = dict(park=0, at_limit=0, beyond=0, astern=0, max_abs_rc=0.0)
+    out = dict(park=0, at_limit=0, beyond=0, astern=0, astern_rest=0, max_abs_rc=0.0)
     for vid, pl in logs.vehicles.items():
         rows = pl.by_kind.get("step", [])
         if not rows:
@@ -54,6 +54,7 @@ def parking_stats(run_dir: Path) -> dict:
         out["at_limit"] += int((park & (rc >= G.r_max * (1 - 1e-6))).sum())
         out["beyond"] += int((park & (rc > G.r_max * (1 + 1e-6))).sum())
         out["astern"] += int((park & (n <= -0.99 * N_MAX)).sum())
+        out["astern_rest"] += int((park & (n <= -0.99 * N_MAX) & (xh[:, IU] < 0.1)).sum())
         if park.any():
             out["max_abs_rc"] = max(out["max_abs_rc"], float(rc[park].max()))
     return out
@@ -104,7 +105,8 @@ def main(argv=None) -> int:
              f"  parking samples {sum(r['park'] for r in rows)}; |r_c| at limit {sum(r['at_limit'] for r in rows)} "
              f"(in {sum(r['at_limit'] > 0 for r in rows)} runs), beyond limit {sum(r['beyond'] for r in rows)} "
              f"(max |r_c| {max(r['max_abs_rc'] for r in rows):.3g} rad/s); full astern {sum(r['astern'] for r in rows)} "
-             f"(in {sum(r['astern'] > 0 for r in rows)} runs)"]
+             f"(in {sum(r['astern'] > 0 for r in rows)} runs), of which at u < 0.1 m/s {sum(r['astern_rest'] for r in rows)} "
+             f"(in {sum(r['astern_rest'] > 0 for r in rows)} runs)"]
         if sc == "sim2":
             from collections import Counter
             c = Counter(r["east"] for r in rows)
