@@ -156,8 +156,10 @@ def load_log(path: Path) -> ProcessLog:
 
 
 def vehicle_log_path(run_dir: Path, vid: int) -> Path:
-    return Path(run_dir) / "logs" / f"vehicle-{vid}.msgpack"
+    from comms.runfolder import RunFolder
+    return RunFolder(run_dir).vehicle_log(vid)
 
 
 def world_log_path(run_dir: Path) -> Path:
-    return Path(run_dir) / "logs" / "world.msgpack"
+    from comms.runfolder import RunFolder
+    return RunFolder(run_dir).world_log

@@ -68,6 +68,14 @@ def declare_publisher(session: zenoh.Session, key: str):
                                      reliability=zenoh.Reliability.RELIABLE)
 
 
+def declare_monitor_publisher(session: zenoh.Session, key: str):
+    """Monitor traffic for viewers: best effort, DROP congestion control, low priority, so that a
+    slow subscriber loses samples instead of back-pressuring the publisher."""
+    return session.declare_publisher(key, congestion_control=zenoh.CongestionControl.DROP,
+                                     reliability=zenoh.Reliability.BEST_EFFORT,
+                                     priority=zenoh.Priority.DATA_LOW)
+
+
 def wait_matching(publishers, timeout_s: float) -> bool:
     """Wait until every publisher has a matching subscriber (test ``.matching``, not truthiness)."""
     deadline = time.monotonic() + timeout_s

@@ -52,6 +52,9 @@ class ZenohParams:
                           "the fleet's router endpoint, for processes started by hand (python -m world / "
                           "python -m vehicle); '' = the launcher picks one per run")
     run_id: str = param("", "", "design", "run id of a fleet joined by hand; '' = the launcher's")
+    insecure: bool = param(False, "", "issue 10",
+                           "allow processes without the run secret (AUVFLEET_SECRET): messages untagged "
+                           "and unchecked; only for experiments on a trusted machine")
 
     def __post_init__(self) -> None:
         if self.transport not in TRANSPORTS:
@@ -122,9 +125,14 @@ def namespace_for(params: ZenohParams, run_id: str) -> str:
     return params.namespace or f"auvfleet/{run_id}"
 
 
-def config_dict(params: ZenohParams, *, role: str, endpoint: str, run_id: str) -> dict[str, Any]:
+def config_dict(params: ZenohParams, *, role: str, endpoint: str, run_id: str, zid: str | None = None,
+                members: list[str] | None = None) -> dict[str, Any]:
     """The settings :func:`build_config` applies: config key path -> JSON value (for tests/logs;
-    contains the password's *environment variable name*, never the password)."""
+    contains the password's *environment variable name*, never the password).
+
+    ``zid`` sets the session's zenoh id (fleet members derive theirs from the run secret,
+    :func:`comms.monitor.member_zid`); ``members`` (router only) turns on the access control that
+    admits only those ids to the fleet keys (:func:`comms.monitor.access_control`)."""
     if role not in ROLES:
         raise ValueError(f"role must be one of {ROLES}, got {role!r}")
     _check_endpoint(endpoint, params)
@@ -135,6 +143,13 @@ def config_dict(params: ZenohParams, *, role: str, endpoint: str, run_id: str) -
         "scouting/gossip/enabled": False,
         "transport/link/tx/lease": params.lease_ms,
     }
+    if zid is not None:
+        s["id"] = zid
+    if members is not None:
+        if role != "router":
+            raise ValueError("only the router enforces fleet membership")
+        from comms.monitor import access_control
+        s["access_control"] = access_control(s["namespace"], list(members))
     tls = "transport/link/tls/"
     if role == "router":
         s["listen/endpoints"] = [endpoint]
@@ -166,7 +181,8 @@ def config_dict(params: ZenohParams, *, role: str, endpoint: str, run_id: str) -
     return s
 
 
-def build_config(params: ZenohParams, *, role: str, endpoint: str, run_id: str):
+def build_config(params: ZenohParams, *, role: str, endpoint: str, run_id: str, zid: str | None = None,
+                 members: list[str] | None = None):
     """The ``zenoh.Config`` of one process of run ``run_id``.
 
     ``role`` "router" listens on ``endpoint`` (the world); "client" connects to it (a vehicle).
@@ -175,7 +191,7 @@ def build_config(params: ZenohParams, *, role: str, endpoint: str, run_id: str):
     """
     import zenoh  # imported here so that pure modules importing comms do not need zenoh
 
-    settings = config_dict(params, role=role, endpoint=endpoint, run_id=run_id)
+    settings = config_dict(params, role=role, endpoint=endpoint, run_id=run_id, zid=zid, members=members)
     conf = zenoh.Config()
     for key, value in settings.items():
         if isinstance(value, dict) and "env" in value:
@@ -204,7 +220,8 @@ def endpoint_for_run(params: ZenohParams, run_dir: str | os.PathLike, run_id: st
     namespace_for(params, run_id)  # validates run_id
     if params.transport == "unix":
         base = os.path.abspath(params.socket_dir or os.fspath(run_dir))
-        path = os.path.join(base, "zenoh.sock")
+        from comms.runfolder import RunFolder
+        path = os.fspath(RunFolder(base).socket_path())
         if len(os.fsencode(path)) > UNIX_PATH_MAX:
             digest = hashlib.sha256(f"{path}\0{run_id}".encode()).hexdigest()[:16]
             path = f"/tmp/auvfleet-{digest}.sock"

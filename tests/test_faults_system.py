@@ -14,6 +14,7 @@ import pytest
 
 from comms import keys
 from comms.messages import Estimate, encode
+from comms.monitor import member_zid
 from comms.session import open_session
 from comms.zenoh_config import build_config
 from fleet_util import max_difference, trajectories
@@ -121,8 +122,9 @@ def test_garbage_on_the_fleet_keys_is_dropped_and_counted(short_sim1, tmp_path):
 
     def inject(run_dir):
         info = json.loads((run_dir / "run.json").read_text())
+        # an insider: holds the secret, so it takes the run's diagnostic seat on the fleet keys
         conf = build_config(short_sim1.zenoh, role="client", endpoint=info["endpoint"],
-                            run_id=info["run_id"])
+                            run_id=info["run_id"], zid=member_zid(secret, info["run_id"], "tool", 0))
         with open_session(conf, retry_s=5.0) as s:
             pubs = {}
             for _ in range(3):
@@ -181,9 +183,13 @@ def test_two_fleets_at_once_share_nothing(short_sim1, tmp_path):
     def spy(run_dir):
         conf, info = _spy_config(sc_a.zenoh, run_dir)
         with open_session(conf, retry_s=5.0) as s:
-            sub = s.declare_subscriber("**", lambda sample: seen.append(str(sample.key_expr)))
+            # everything it may see (the ACL grants a non-member the monitor keys only) ...
+            subs = [s.declare_subscriber("**", lambda sample: seen.append(str(sample.key_expr))),
+                    s.declare_subscriber(f"auvfleet/{info['run_id']}/monitor/**",
+                                         lambda sample: seen.append(str(sample.key_expr)))]
             done.wait(120)
-            sub.undeclare()
+            for sub in subs:
+                sub.undeclare()
 
     def hook(ev, sup):
         if ev.get("event") == "started" and not spies:
@@ -209,6 +215,9 @@ def test_two_fleets_at_once_share_nothing(short_sim1, tmp_path):
     assert len(seen) > 100
     assert all(k.startswith(f"auvfleet/{ia['run_id']}/") for k in seen), {k for k in seen
                                                                           if ia["run_id"] not in k}
+    # ... and of those only the monitor keys: a non-member never reaches the fleet's traffic
+    assert all(k.startswith(f"auvfleet/{ia['run_id']}/monitor/") for k in seen), \
+        {k for k in seen if "/monitor/" not in k}
     # each fleet gives the same result as when run alone
     run_inprocess(sc_a, tmp_path / "a-alone")
     run_inprocess(sc_b, tmp_path / "b-alone")

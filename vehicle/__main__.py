@@ -10,8 +10,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from comms.auth import secret_from_env
-from config.process_args import add_common, resolve
+from comms.process_args import add_common, resolve
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -30,7 +29,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     from vehicle.node import VehicleNode
     node = VehicleNode(setup.scenario, args.id, endpoint=setup.endpoint, run_id=setup.run_id,
-                       run_dir=args.run_dir, secret=secret_from_env(), connect_s=args.connect_timeout)
+                       run_dir=args.run_dir, secret=setup.secret, connect_s=args.connect_timeout)
     return node.run()
 
 

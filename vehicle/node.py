@@ -15,34 +15,49 @@ world died), or on SIGTERM/SIGINT; its log is flushed on every exit path.
 """
 from __future__ import annotations
 
-import sys
-import time
+import math
 from pathlib import Path
 
-from comms import keys
-from comms.inbox import Inbox
+import numpy as np
+
+from comms import keys, monitor
 from comms.messages import Ack, Telemetry, Truth, encode
-from comms.obstacles import obstacles_from_wire
-from comms.runlog import LogWriter, vehicle_log_path
-from comms.session import Mailbox, declare_publisher, signals_to_mail, open_session, wait_matching
-from comms.zenoh_config import build_config
+from comms.runfolder import RunFolder
+from comms.runlog import LogWriter
+from comms.session import Mail, wait_matching
+from comms.shell import ProcessShell
+from vehicle import state as S
 from vehicle.agent import VehicleAgent
+from vehicle.tick import vehicle_tick
 
 
-class VehicleNode:
+def monitor_record(agent, k: int) -> dict:
+    """What this vehicle shows viewers after tick ``k`` (ARCHITECTURE.md, monitor keys)."""
+    P = agent.ukf.P
+    peers = []
+    for p in agent.peers.ids():
+        b = agent.peers.beliefs[p]
+        peers.append({"id": int(p), "pos": [float(b.state[0]), float(b.state[1])],
+                      "var": float(np.trace(b.cov[:2, :2])), "age": float(agent.t - b.t_source)})
+    c = agent.counts
+    return {"vehicle": agent.id, "k": k, "t": agent.t, "xhat": agent.ukf.x, "P_diag": np.diag(P),
+            "P_xy": P[np.ix_([S.X, S.Y], [S.X, S.Y])].ravel(), "peers": peers, "tx": c.get("tx", 0),
+            "rx": c.get("rx", 0), "rx_delivered": c.get("rx_delivered", 0),
+            "telemetry": agent.telemetry()}
+
+
+class VehicleNode(ProcessShell):
+    role = "vehicle"
+
     def __init__(self, scenario, vid: int, *, endpoint: str, run_id: str, run_dir: Path,
                  secret: bytes | None, connect_s: float = 20.0, ready_s: float = 30.0) -> None:
+        log = LogWriter(RunFolder(run_dir).vehicle_log(vid), scenario.logging)
+        super().__init__(zenoh_params=scenario.zenoh, endpoint=endpoint, run_id=run_id, secret=secret,
+                         log=log, ident=vid, zenoh_role="client", connect_s=connect_s)
         self.sc = scenario
         self.id = vid
-        self.endpoint = endpoint
-        self.run_id = run_id
         self.run_dir = Path(run_dir)
-        self.secret = secret
-        self.connect_s = connect_s
         self.ready_s = ready_s
-        self.mail = Mailbox()
-        self.inbox = Inbox(secret)
-        self.log = LogWriter(vehicle_log_path(self.run_dir, vid), scenario.logging)
         self.agent = VehicleAgent(scenario, vid, log=self.log.write)
         self.ticks: dict[int, object] = {}
         self.sensing: dict[int, object] = {}
@@ -50,36 +65,27 @@ class VehicleNode:
         self.heard_upto: dict[int, int] = {}                 # sender -> last seq heard
         self.next_k = 0
         self.telemetry_every = 10   # ticks
-        self.exit_reason: str | None = None
-        self.exit_code = 0
 
     # -- MOOS-style hooks --------------------------------------------------------------------
-    def on_startup(self, session) -> None:
-        self.session = session
-        cb = self.mail.callback
-        self.subs = [
-            session.declare_subscriber(keys.TICK, cb("tick")),
-            session.declare_subscriber(keys.sensing(self.id), cb("sensing")),
-            session.declare_subscriber(keys.ESTIMATE_ALL, cb("estimate")),
-            session.liveliness().declare_subscriber(keys.alive("world", 0), cb("world_alive"),
-                                                    history=True),
-        ]
-        self.pub_est = declare_publisher(session, keys.estimate(self.id))
-        self.pub_truth = declare_publisher(session, keys.truth(self.id))
-        self.pub_ack = declare_publisher(session, keys.ack(self.id))
-        self.pub_tel = session.declare_publisher(keys.telemetry(self.id))   # best effort, not lockstep
+    def on_startup(self) -> None:
+        self.subscribe(keys.TICK, "tick")
+        self.subscribe(keys.sensing(self.id), "sensing")
+        self.subscribe(keys.ESTIMATE_ALL, "estimate")
+        self.subscribe_liveliness(keys.alive("world", 0), "world_alive")
+        self.pub_est = self.publisher(keys.estimate(self.id))
+        self.pub_truth = self.publisher(keys.truth(self.id))
+        self.pub_ack = self.publisher(keys.ack(self.id))
+        self.pub_tel = self.session.declare_publisher(keys.telemetry(self.id))   # best effort, not lockstep
+        self.pub_mon = self.monitor_publisher(monitor.vehicle(self.id))
         pubs = [self.pub_truth, self.pub_ack] + ([self.pub_est] if len(self.sc.ids) > 1 else [])
         if not wait_matching(pubs, self.ready_s):
             raise RuntimeError("world/peers did not subscribe in time")
-        self.token = session.liveliness().declare_token(keys.alive("vehicle", self.id))
+        self.token = self.session.liveliness().declare_token(keys.alive("vehicle", self.id))
 
-    def on_new_mail(self, mail) -> None:
-        if mail.tag == "signal":
-            self.exit_reason, self.exit_code = f"signal {mail.key}", 0
-            return
+    def on_new_mail(self, mail: Mail) -> None:
         if mail.tag == "world_alive":
             if mail.delete:
-                self.exit_reason, self.exit_code = "world died", 3
+                self.request_exit("world died")
             return
         msg = self.inbox.accept(mail.key, mail.payload)
         if msg is None:
@@ -93,6 +99,14 @@ class VehicleNode:
         elif mail.tag == "estimate":
             if msg.sender != self.id and msg.seq > self.heard_upto.get(msg.sender, 0):
                 self.estimates.setdefault(msg.sender, {})[msg.seq] = msg
+
+    def on_exit_mail(self, mail: Mail) -> None:
+        if mail.tag == "world_alive" and mail.delete:
+            self.request_exit("world died")
+
+    def on_idle(self, idle_s: float) -> None:
+        if idle_s > self.sc.clock.ack_timeout_s * 4:
+            self.request_exit("no mail", f"nothing from the world for {idle_s:.0f} s")
 
     def _ready(self, tick) -> bool:
         """Everything tick ``k`` depends on has arrived: its sensing and every counted estimate."""
@@ -109,7 +123,7 @@ class VehicleNode:
         return True
 
     def iterate(self) -> None:
-        while self.exit_reason is None:
+        while self.exit_kind is None:
             tick = self.ticks.get(self.next_k)
             if tick is None or not self._ready(tick):
                 return
@@ -122,19 +136,19 @@ class VehicleNode:
             self.log.write("inbox", **self.inbox.stats())
             self.pub_ack.put(encode(Ack(sender=self.id, k=tick.k, sent=self.agent.seq, status="done"),
                                     self.secret))
-            self.exit_reason, self.exit_code = "stop", 0
+            self.request_exit("stop")
             return
         agent = self.agent
         sensing = self.sensing.pop(tick.k)
-        agent.start_tick(obstacles_from_wire(sensing.obstacles), tick.alive)
+        heard = []
         for sender in sorted(tick.counts):
             if sender == self.id or sender not in tick.alive:
                 continue
             box = self.estimates.get(sender, {})
             for seq in range(self.heard_upto.get(sender, 0) + 1, tick.counts[sender] + 1):
-                agent.hear(box.pop(seq))
+                heard.append(box.pop(seq))
                 self.heard_upto[sender] = seq
-        for m in agent.advance():
+        for m in vehicle_tick(agent, sensing, tick.alive, heard):
             self.pub_est.put(encode(m, self.secret))
         self.log.commit()
         self.pub_truth.put(encode(Truth(sender=self.id, k=tick.k, t=agent.t,
@@ -143,39 +157,11 @@ class VehicleNode:
         if tick.k % self.telemetry_every == 0:
             self.pub_tel.put(encode(Telemetry(sender=self.id, k=tick.k, t=agent.t, fields=agent.telemetry()),
                                     self.secret))
+        self.pub_mon.put(monitor.encode("vehicle", **monitor_record(agent, tick.k)))
         self.next_k = tick.k + 1
         for k in [k for k in self.sensing if k < self.next_k]:
             del self.sensing[k]
 
-    # -- main loop ---------------------------------------------------------------------------
-    def run(self) -> int:
-        signals_to_mail(self.mail)
-        try:
-            conf = build_config(self.sc.zenoh, role="client", endpoint=self.endpoint, run_id=self.run_id)
-            with open_session(conf, retry_s=self.connect_s) as session:
-                try:
-                    self.on_startup(session)
-                    last_mail = time.monotonic()
-                    while self.exit_reason is None:
-                        mail = self.mail.get(timeout=1.0)
-                        if mail is None:
-                            if time.monotonic() - last_mail > self.sc.clock.ack_timeout_s * 4:
-                                self.exit_reason, self.exit_code = "no mail from the world", 4
-                            continue
-                        last_mail = time.monotonic()
-                        self.on_new_mail(mail)
-                        self.iterate()
-                finally:
-                    for s in getattr(self, "subs", []):
-                        try:
-                            s.undeclare()
-                        except Exception:
-                            pass
-        except Exception as exc:   # report, flush, exit non-zero: never lose the log
-            self.exit_reason, self.exit_code = f"error: {type(exc).__name__}: {exc}", 1
-        finally:
-            self.log.write("exit", reason=self.exit_reason, code=self.exit_code, t=self.agent.t,
-                           inbox=self.inbox.stats())
-            self.log.close()
-        print(f"vehicle {self.id}: {self.exit_reason}", file=sys.stderr)
-        return self.exit_code
+    def on_exit(self) -> None:
+        t = self.agent.t if math.isfinite(self.agent.t) else None
+        self.log.write("exit", reason=self.exit_reason, code=self.exit_code, t=t, inbox=self.inbox.stats())

@@ -4,8 +4,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from comms.auth import secret_from_env
-from config.process_args import add_common, resolve
+from comms.process_args import add_common, resolve
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -18,7 +17,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     from world.node import WorldNode
     node = WorldNode(setup.scenario, endpoint=setup.endpoint, run_id=setup.run_id,
-                     run_dir=args.run_dir, secret=secret_from_env(), join_s=args.join_timeout)
+                     run_dir=args.run_dir, secret=setup.secret, join_s=args.join_timeout)
     return node.run()
 
 

@@ -9,42 +9,40 @@ Progress goes to stdout as one JSON object per line (read by the launcher).
 """
 from __future__ import annotations
 
-import json
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
-from comms import keys
-from comms.inbox import Inbox
+from comms import keys, monitor
 from comms.messages import encode
-from comms.runlog import LogWriter, world_log_path
-from comms.session import Mailbox, declare_publisher, signals_to_mail, wait_matching
-from comms.zenoh_config import build_config
+from comms.monitor import member_zid
+from comms.runfolder import RunFolder, dumps
+from comms.runlog import LogWriter
+from comms.session import Mail, wait_matching
+from comms.shell import ProcessShell
 from world.clock import Pacer
 from world.core import WorldCore
 
-import zenoh
-
 
 def emit(kind: str, **fields) -> None:
-    print(json.dumps({"event": kind, **fields}, default=float), flush=True)
+    print(dumps({"event": kind, **fields}, indent=None), flush=True)
 
 
-class WorldNode:
+class WorldNode(ProcessShell):
+    role = "world"
+
     def __init__(self, scenario, *, endpoint: str, run_id: str, run_dir: Path,
                  secret: bytes | None, join_s: float = 60.0, progress_every_s: float = 1.0) -> None:
+        self.folder = RunFolder(run_dir)
+        log = LogWriter(self.folder.world_log, scenario.logging)
+        super().__init__(zenoh_params=scenario.zenoh, endpoint=endpoint, run_id=run_id, secret=secret,
+                         log=log, ident=0, zenoh_role="router")
         self.sc = scenario
-        self.endpoint = endpoint
-        self.run_id = run_id
         self.run_dir = Path(run_dir)
-        self.secret = secret
         self.join_s = join_s
         self.progress_every_s = progress_every_s
-        self.mail = Mailbox()
-        self.inbox = Inbox(secret)
-        self.log = LogWriter(world_log_path(self.run_dir), scenario.logging)
         self.core = WorldCore(scenario, log=self.log.write)
         self.joined: set[int] = set()
         self.results: dict[int, dict] = {}       # vid -> {"truth": x, "ack": sent} for current k
@@ -52,25 +50,43 @@ class WorldNode:
         self.stop_signal: str | None = None
         self.death_wall: dict[int, float] = {}
         self.stopping = False
+        self.stop_reason = "?"
+
+    def members(self) -> list[str]:
+        """The vehicles of the scenario, plus one diagnostic ``tool`` seat for a holder of the secret
+        (fault-injection tests, debugging); everyone else sees only the monitor keys."""
+        return [member_zid(self.secret, self.run_id, "vehicle", vid) for vid in self.sc.ids] + \
+            [member_zid(self.secret, self.run_id, "tool", 0)]
 
     # -- MOOS-style hooks --------------------------------------------------------------------
-    def on_startup(self, session) -> None:
-        cb = self.mail.callback
-        self.subs = [
-            session.declare_subscriber(keys.ACK_ALL, cb("ack")),
-            session.declare_subscriber(keys.TRUTH_ALL, cb("truth")),
-            session.declare_subscriber(keys.TELEMETRY_ALL, cb("telemetry")),
-            session.liveliness().declare_subscriber(keys.alive("vehicle", 0).rsplit("/", 1)[0] + "/*",
-                                                    cb("alive"), history=True),
-        ]
-        self.pub_tick = declare_publisher(session, keys.TICK)
-        self.pub_sensing = {vid: declare_publisher(session, keys.sensing(vid)) for vid in self.sc.ids}
-        self.token = session.liveliness().declare_token(keys.alive("world", 0))
+    def on_startup(self) -> None:
+        self.subscribe(keys.ACK_ALL, "ack")
+        self.subscribe(keys.TRUTH_ALL, "truth")
+        self.subscribe(keys.TELEMETRY_ALL, "telemetry")
+        self.subscribe_liveliness(keys.alive("vehicle", 0).rsplit("/", 1)[0] + "/*", "alive")
+        self.pub_tick = self.publisher(keys.TICK)
+        self.pub_sensing = {vid: self.publisher(keys.sensing(vid)) for vid in self.sc.ids}
+        self.mon = {name: self.monitor_publisher(key) for name, key in (
+            ("info", monitor.WORLD_INFO), ("truth", monitor.WORLD_TRUTH), ("death", monitor.WORLD_DEATH),
+            ("status", monitor.WORLD_STATUS))}
+        self.token = self.session.liveliness().declare_token(keys.alive("world", 0))
+        emit("listening", endpoint=self.endpoint)
 
-    def on_new_mail(self, mail) -> None:
+    def handle_signal_mail(self, mail: Mail) -> bool:
         if mail.tag == "signal":
             self.stop_signal = mail.key
-            return
+            self.request_exit("signal", mail.key)
+            return True
+        return False
+
+    def _death(self, vid: int, reason: str) -> None:
+        if vid in self.core.alive:
+            self.core.on_death(vid, reason)
+            emit("death", vehicle=vid, t=self.core.t, reason=reason, wall=time.time())
+            self.mon["death"].put(monitor.encode("death", vehicle=vid, k=self.core.k, t=self.core.t,
+                                                 reason=reason))
+
+    def on_new_mail(self, mail: Mail) -> None:
         if mail.tag == "alive":
             vid = keys.parse_vid(mail.key)
             if vid is None or vid not in self.sc.ids:
@@ -80,9 +96,7 @@ class WorldNode:
                 if self.stopping:
                     return          # vehicles leaving after the stop tick are not deaths
                 self.death_wall[vid] = time.time()
-                if vid in self.core.alive:
-                    self.core.on_death(vid, "liveliness lost")
-                    emit("death", vehicle=vid, t=self.core.t, reason="liveliness lost", wall=time.time())
+                self._death(vid, "liveliness lost")
             else:
                 self.joined.add(vid)
             return
@@ -110,7 +124,7 @@ class WorldNode:
             if left <= 0:
                 return False
             mail = self.mail.get(timeout=min(left, 0.5))
-            if mail is not None:
+            if mail is not None and not self.handle_signal_mail(mail):
                 self.on_new_mail(mail)
         return True
 
@@ -118,7 +132,20 @@ class WorldNode:
         return all(vid in self.results and "x" in self.results[vid] and "sent" in self.results[vid]
                    for vid in self.core.alive)
 
-    def _loop(self, session) -> str:
+    def _info(self) -> None:
+        sc = self.sc
+        self.mon["info"].put(monitor.encode(
+            "info", run_id=self.run_id, ids=list(sc.ids), obstacles=self.core.obstacle_dicts,
+            waypoint=list(sc.mission.waypoint), arrival_radius=self.core.tracker.arrival_radius,
+            f=sc.guidance.f, tick_s=sc.clock.tick_s, T=sc.guidance.T, t_max_s=sc.world.t_max_s))
+
+    def _status(self, event: str, wall: float, **extra) -> None:
+        core = self.core
+        self.mon["status"].put(monitor.encode(
+            "status", event=event, k=core.k, t=core.t, alive=list(core.alive), wall=wall,
+            rtf=core.t / wall if wall > 0 else 0.0, **extra))
+
+    def _loop(self) -> str:
         core, clock = self.core, self.sc.clock
         if not self._pump(lambda: self.joined >= set(self.sc.ids), self.join_s):
             missing = sorted(set(self.sc.ids) - self.joined)
@@ -128,6 +155,8 @@ class WorldNode:
         if not wait_matching([self.pub_tick, *self.pub_sensing.values()], 10.0):
             raise RuntimeError("vehicles' subscriptions were not matched")
         emit("started", vehicles=sorted(self.joined), t=0.0)
+        self._info()
+        self._status("started", 0.0)
         pacer = Pacer(clock)
         t_wall0 = time.monotonic()
         last_progress = 0.0
@@ -142,51 +171,47 @@ class WorldNode:
                     return f"signal {self.stop_signal}"
                 for vid in list(core.alive):
                     if not ("x" in self.results.get(vid, {}) and "sent" in self.results.get(vid, {})):
-                        core.on_death(vid, "tick timeout")
-                        emit("death", vehicle=vid, t=core.t, reason="tick timeout", wall=time.time())
+                        self._death(vid, "tick timeout")
             for vid in core.alive:
                 r = self.results[vid]
                 core.on_result(vid, core.k, r["x"], r["sent"])
+            k_closed = core.k
             done = core.end_tick()
             self.log.commit()
+            self.mon["truth"].put(monitor.encode("truth", k=k_closed, t=core.t, ids=list(core.alive),
+                                                 x=[core.truth[v] for v in core.alive]))
             now = time.monotonic()
             if done or now - last_progress >= self.progress_every_s:
                 last_progress = now
                 wall = now - t_wall0
                 emit("progress", k=core.k, t=core.t, wall=wall, rtf=core.t / wall if wall > 0 else 0.0,
                      alive=list(core.alive))
+                self._status("progress", wall)
+                self._info()
             if done:
                 return core.stop_reason or "done"
 
-    def run(self) -> int:
-        signals_to_mail(self.mail)
-        code, reason = 0, "?"
-        try:
-            conf = build_config(self.sc.zenoh, role="router", endpoint=self.endpoint, run_id=self.run_id)
-            with zenoh.open(conf) as session:
-                try:
-                    self.on_startup(session)
-                    emit("listening", endpoint=self.endpoint)
-                    reason = self._loop(session)
-                    # tell the vehicles to stop and wait (briefly) for their final acks
-                    self.stopping = True
-                    self.pub_tick.put(encode(self.core.tick(stop=True), self.secret))
-                    self._pump(lambda: self.done_acks >= set(self.core.alive), 10.0)
-                finally:
-                    for s in getattr(self, "subs", []):
-                        try:
-                            s.undeclare()
-                        except Exception:
-                            pass
-        except Exception as exc:
-            code, reason = 1, f"error: {type(exc).__name__}: {exc}"
-        finally:
-            summary = self.core.finish()
-            summary.update(exit_reason=reason, inbox=self.inbox.stats(),
-                           death_detect_wall={str(k): v for k, v in self.death_wall.items()})
-            self.log.close()
-            (self.run_dir / "summary.json").write_text(json.dumps(summary, indent=2, default=float))
-            emit("end", reason=reason, code=code)
-        if code:
-            print(f"world: {reason}", file=sys.stderr)
-        return code
+    def main_loop(self) -> None:
+        self.stop_reason = self._loop()
+        # tell the vehicles to stop and wait (briefly) for their final acks
+        self.stopping = True
+        self.pub_tick.put(encode(self.core.tick(stop=True), self.secret))
+        self._pump(lambda: self.done_acks >= set(self.core.alive), 10.0)
+        if self.exit_kind is None:
+            if self.core.stop_reason == "no vehicles alive":
+                self.request_exit("error", "no vehicles alive")
+            else:
+                self.request_exit("stop", self.stop_reason)
+        self._status("end", 0.0, reason=self.stop_reason, status=self.exit_reason)
+
+    def on_exit(self) -> None:
+        summary = self.core.finish()
+        reason = self.exit_reason or "?"
+        summary.update(exit_reason=reason, inbox=self.inbox.stats(),
+                       death_detect_wall={str(k): v for k, v in self.death_wall.items()})
+        self.folder.write_json(self.folder.summary, summary)
+        emit("end", reason=reason if self.exit_kind != "stop" else self.stop_reason, code=self.exit_code)
+
+    def report_exit(self) -> None:
+        if self.exit_code:
+            print(f"world: {self.exit_reason}", file=sys.stderr)

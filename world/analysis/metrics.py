@@ -22,7 +22,6 @@ JSON: NaN and infinities become ``null``). Definitions are in ``docs/report.md``
 """
 from __future__ import annotations
 
-import json
 import math
 import tomllib
 from collections import Counter
@@ -34,6 +33,7 @@ from typing import Any
 import numpy as np
 
 from world.model import clearances
+from comms.runfolder import RunFolder
 from world.analysis.rundata import RunLogs, load_run
 
 METRICS_VERSION = 1
@@ -78,7 +78,7 @@ def load_context(run_dir: Path, logs: RunLogs) -> RunContext:
     the resolved TOML is read as plain data) and the world's ``world_start`` record."""
     from comms.obstacles import obstacle_from_dict
     ctx = RunContext()
-    path = Path(run_dir) / "scenario.toml"
+    path = RunFolder(run_dir).scenario
     doc: dict = {}
     scenario = None
     if path.exists():
@@ -393,21 +393,15 @@ class Analysis:
     metrics: dict
 
 
-def _read_json(path: Path) -> dict:
-    try:
-        return json.loads(path.read_text())
-    except (OSError, ValueError):
-        return {}
-
-
 def analyze(run_dir: Path) -> Analysis:
     run_dir = Path(run_dir)
     logs = load_run(run_dir)
     ctx = load_context(run_dir, logs)
     series = vehicle_series(logs)
     truth = truth_series(logs, series)
-    record = _read_json(run_dir / "run.json")
-    summary = _read_json(run_dir / "summary.json")
+    folder = RunFolder(run_dir)
+    record = folder.read_json(folder.record)
+    summary = folder.read_json(folder.summary)
     world_end = (logs.world.last("world_end") if logs.world else None) or {}
     summary = {**world_end, **summary} if summary else dict(world_end)
     warnings = list(ctx.warnings)
@@ -600,11 +594,8 @@ def plain(obj: Any) -> Any:
 
 
 def write_metrics(run_dir: Path, metrics: dict) -> Path:
-    path = Path(run_dir) / "metrics.json"
-    tmp = path.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(plain(metrics), indent=1, allow_nan=False))
-    tmp.replace(path)
-    return path
+    folder = RunFolder(run_dir)
+    return folder.write_json(folder.metrics, plain(metrics))
 
 
 def compute_metrics(run_dir: Path) -> dict:

@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from comms.runfolder import RunFolder
 from world.analysis.metrics import IPSI, IU, IX, IY, Analysis, analyze, plain, wrap, write_metrics
 
 FIG_DPI = 110
@@ -317,12 +318,13 @@ def write_report(run_dir: Path) -> Path:
     metrics = plain(a.metrics)
     write_metrics(run_dir, metrics)
     a.metrics = metrics
-    figdir = run_dir / "figures"
+    folder = RunFolder(run_dir)
+    figdir = folder.figures
     figdir.mkdir(exist_ok=True)
     made = []
     for name, (builder, _) in FIGURES.items():
         builder(a, figdir / name)
         made.append(name)
-    out = run_dir / "report.md"
+    out = folder.report
     out.write_text(report_markdown(metrics, made))
     return out

@@ -4,7 +4,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from comms.runlog import ProcessLog, load_log, world_log_path
+from comms.runfolder import RunFolder
+from comms.runlog import ProcessLog, load_log
 
 
 @dataclass
@@ -16,14 +17,7 @@ class RunLogs:
 
 def load_run(run_dir: Path) -> RunLogs:
     """Load every process log of a run folder."""
-    run_dir = Path(run_dir)
-    wpath = world_log_path(run_dir)
-    world = load_log(wpath) if wpath.exists() else None
-    vehicles = {}
-    for p in sorted((run_dir / "logs").glob("vehicle-*.msgpack")):
-        try:
-            vid = int(p.stem.split("-", 1)[1])
-        except ValueError:
-            continue
-        vehicles[vid] = load_log(p)
-    return RunLogs(run_dir=run_dir, world=world, vehicles=vehicles)
+    folder = RunFolder(run_dir)
+    world = load_log(folder.world_log) if folder.world_log.exists() else None
+    vehicles = {vid: load_log(p) for vid, p in folder.vehicle_logs().items()}
+    return RunLogs(run_dir=folder.root, world=world, vehicles=vehicles)

@@ -12,9 +12,7 @@ Exit codes: 0 success, 1 the run failed, 2 bad input (config, arguments), 130 in
 from __future__ import annotations
 
 import argparse
-import json
 import sys
-import time
 from pathlib import Path
 
 from config.schema import ConfigError
@@ -45,55 +43,42 @@ def cmd_run(args) -> int:
     else:
         from world.runtime.launcher import launch
         record = launch(scenario, run_dir, quiet=args.quiet)
-    print(f"auvfleet: {record['status']}: {record.get('stop_reason')} after {record['wall_s']:.1f} s wall",
+    from world.runtime.outcome import death_line, exit_code
+    for d in record.get("deaths", []):
+        print(f"auvfleet: {death_line(d)}", file=sys.stderr)
+    print(f"auvfleet: {record['status']}: {record.get('reason')} after {record['wall_s']:.1f} s wall",
           file=sys.stderr)
-    if record.get("error"):
-        print(f"auvfleet: error: {record['error']}", file=sys.stderr)
     ok = record["status"] == "completed"
     if ok and not args.no_report:
         _report(run_dir)
-    if record["status"].startswith("interrupted"):
-        return 130
-    return 0 if ok else 1
+    return exit_code(record["status"])
 
 
 def run_inprocess_cli(scenario, run_dir: Path, quiet: bool = False) -> dict:
-    from world.runtime.inprocess import run_inprocess
-    from world.runtime.launcher import Progress, prepare_run_dir
-    prepare_run_dir(scenario, run_dir, "inprocess", {"mode": "inprocess"})
+    from world.runtime.inprocess import run_inprocess_record
+    from world.runtime.launcher import Progress
     prog = None if quiet else Progress()
-    t0 = time.monotonic()
 
     def progress(k, t, alive, wall):
         if prog:
             prog.show({"t": t, "rtf": t / wall if wall > 0 else 0, "alive": alive},
                       scenario.world.t_max_s, len(scenario.vehicles))
-    try:
-        summary = run_inprocess(scenario, run_dir, progress=progress)
-        status = "completed"
-    except KeyboardInterrupt:
-        summary, status = {}, "interrupted (SIGINT)"
+    record = run_inprocess_record(scenario, run_dir, progress=progress)
     if prog:
         prog.done()
-    (run_dir / "summary.json").write_text(json.dumps(summary, indent=2, default=float))
-    record = json.loads((run_dir / "run.json").read_text())
-    record.update(status=status, wall_s=time.monotonic() - t0, stop_reason=summary.get("stop_reason"))
-    (run_dir / "run.json").write_text(json.dumps(record, indent=2))
     return record
 
 
 def _report(run_dir: Path) -> None:
-    try:
-        from world.analysis.report import write_report
-    except ImportError:
-        return
+    from world.analysis.report import write_report   # matplotlib is a core dependency
     out = write_report(run_dir)
     print(f"auvfleet: report written to {out}", file=sys.stderr)
 
 
 def cmd_report(args) -> int:
     run_dir = Path(args.run_dir)
-    if not (run_dir / "logs").is_dir():
+    from comms.runfolder import RunFolder
+    if not RunFolder(run_dir).is_run():
         print(f"error: {run_dir}: not a run folder (no logs/)", file=sys.stderr)
         return 2
     _report(run_dir)

@@ -12,10 +12,12 @@ import time
 from pathlib import Path
 
 from comms.messages import decode, encode
-from comms.obstacles import obstacles_from_wire
-from comms.runlog import LogWriter, vehicle_log_path, world_log_path
+from comms.runfolder import RunFolder
+from comms.runlog import LogWriter
 from vehicle.agent import VehicleAgent
+from vehicle.tick import vehicle_tick
 from world.core import WorldCore
+from world.runtime.outcome import outcome
 
 
 def run_inprocess(scenario, run_dir: Path, *, progress=None, key: bytes | None = None) -> dict:
@@ -23,9 +25,9 @@ def run_inprocess(scenario, run_dir: Path, *, progress=None, key: bytes | None =
 
     ``progress(k, t, alive, wall_s)`` is called after every tick if given. Returns the world summary.
     """
-    run_dir = Path(run_dir)
-    wlog = LogWriter(world_log_path(run_dir), scenario.logging)
-    vlogs = {vid: LogWriter(vehicle_log_path(run_dir, vid), scenario.logging) for vid in scenario.ids}
+    folder = RunFolder(run_dir)
+    wlog = LogWriter(folder.world_log, scenario.logging)
+    vlogs = {vid: LogWriter(folder.vehicle_log(vid), scenario.logging) for vid in scenario.ids}
     try:
         world = WorldCore(scenario, log=wlog.write)
         agents = {vid: VehicleAgent(scenario, vid, log=vlogs[vid].write) for vid in scenario.ids}
@@ -33,17 +35,12 @@ def run_inprocess(scenario, run_dir: Path, *, progress=None, key: bytes | None =
         t0 = time.monotonic()
         while True:
             tick = decode(encode(world.tick(), key), key, expect="tick")
-            heard = sorted((decode(b, key, expect="estimate") for b in in_flight),
-                           key=lambda m: (m.sender, m.seq))
+            heard = [decode(b, key, expect="estimate") for b in in_flight]
             in_flight = []
             for vid in tick.alive:
                 agent = agents[vid]
                 sensing = decode(encode(world.sensing(vid), key), key, expect="sensing")
-                agent.start_tick(obstacles_from_wire(sensing.obstacles), tick.alive)
-                for m in heard:
-                    if m.sender != vid:
-                        agent.hear(m)
-                for m in agent.advance():
+                for m in vehicle_tick(agent, sensing, tick.alive, heard):
                     in_flight.append(encode(m, key))
                 world.on_result(vid, tick.k, agent.truth, agent.seq)
             done = world.end_tick()
@@ -58,3 +55,31 @@ def run_inprocess(scenario, run_dir: Path, *, progress=None, key: bytes | None =
         wlog.close()
         for w in vlogs.values():
             w.close()
+
+
+def run_inprocess_record(scenario, run_dir: Path, *, progress=None) -> dict:
+    """THE in-process run path (``auvfleet run --inprocess`` and in-process sweeps): prepare the run
+    folder, run, write ``summary.json`` and the run record with its honest status. Returns the
+    record. ``progress`` as for :func:`run_inprocess`; an exception it raises stops the run (the
+    record says ``failed`` with that error); KeyboardInterrupt gives ``interrupted (SIGINT)``."""
+    from world.runtime.launcher import prepare_run_dir
+    folder = RunFolder(run_dir)
+    prepare_run_dir(scenario, run_dir, "inprocess", {"mode": "inprocess"})
+    t0 = time.monotonic()
+    summary: dict = {}
+    error = interrupted = None
+    try:
+        summary = run_inprocess(scenario, run_dir, progress=progress)
+    except KeyboardInterrupt:
+        interrupted = "SIGINT"
+    except Exception as exc:
+        error = f"{type(exc).__name__}: {exc}"
+    folder.write_json(folder.summary, summary)
+    status, reason = outcome(summary, error=error, interrupted=interrupted)
+    record = folder.read_json(folder.record)
+    record.update(status=status, reason=reason, wall_s=time.monotonic() - t0,
+                  stop_reason=summary.get("stop_reason"), deaths=[])
+    if error:
+        record["error"] = error
+    folder.write_json(folder.record, record)
+    return record

@@ -21,10 +21,12 @@ import uuid
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from comms.auth import new_secret, secret_to_env
+from comms.auth import ENV_NAME, new_secret, secret_to_env
+from comms.runfolder import RunFolder
 from comms.zenoh_config import endpoint_for_run
+from world.runtime.outcome import death_lines, outcome
 
-SECRET_ENV = "AUVFLEET_SECRET"
+SECRET_ENV = ENV_NAME
 
 
 def versions() -> dict:
@@ -63,10 +65,10 @@ class Supervisor:
     events: "queue.Queue[dict]" = field(default_factory=queue.Queue)
 
     def start(self, name: str, argv: list[str], *, read_events: bool = False) -> Child:
-        logs = self.run_dir / "logs"
-        logs.mkdir(parents=True, exist_ok=True)
-        err = open(logs / f"{name}.err", "ab")
-        out = subprocess.PIPE if read_events else open(logs / f"{name}.out", "ab")
+        folder = RunFolder(self.run_dir)
+        folder.make()
+        err = open(folder.stderr(name), "ab")
+        out = subprocess.PIPE if read_events else open(folder.stdout(name), "ab")
         proc = subprocess.Popen(argv, stdout=out, stderr=err, stdin=subprocess.DEVNULL, env=self.env,
                                 cwd=os.getcwd(), start_new_session=True)
         child = Child(name, proc, time.time())
@@ -176,18 +178,16 @@ class RunDirInUse(RuntimeError):
 def prepare_run_dir(scenario, run_dir: Path, run_id: str, extra: dict | None = None) -> Path:
     """Create the run folder and write the resolved scenario and run.json. A folder that already
     holds logs is refused: logs are append-only, and two runs in one folder would mix."""
-    run_dir = Path(run_dir)
-    if any((run_dir / "logs").glob("*.msgpack")):
+    folder = RunFolder(run_dir)
+    if folder.has_logs():
         raise RunDirInUse(f"{run_dir}: already holds a run's logs; choose another --out or delete it")
-    run_dir.mkdir(parents=True, exist_ok=True)
-    (run_dir / "logs").mkdir(exist_ok=True)
-    resolved = run_dir / "scenario.toml"
-    resolved.write_text(scenario.to_toml())
+    folder.make()
+    folder.scenario.write_text(scenario.to_toml())
     info = {"scenario": scenario.source, "name": scenario.run.name, "seed": scenario.seed,
             "run_id": run_id, "versions": versions(), "argv": sys.argv,
             "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"), **(extra or {})}
-    (run_dir / "run.json").write_text(json.dumps(info, indent=2))
-    return resolved
+    folder.write_json(folder.record, info)
+    return folder.scenario
 
 
 def launch(scenario, run_dir: Path, *, quiet: bool = False, inherit_signals: bool = True,
@@ -220,6 +220,7 @@ def launch(scenario, run_dir: Path, *, quiet: bool = False, inherit_signals: boo
     common = ["--scenario", str(resolved), "--run-dir", str(run_dir), "--run-id", run_id]
     t0 = time.monotonic()
     world_end: dict | None = None
+    started = False
     try:
         world = sup.start("world", [sys.executable, "-m", "world", *common, "--endpoint", endpoint,
                                     "--join-timeout", str(join_timeout_s)], read_events=True)
@@ -254,14 +255,19 @@ def launch(scenario, run_dir: Path, *, quiet: bool = False, inherit_signals: boo
                 kind = ev.get("event")
                 if kind == "progress" and progress:
                     progress.show(ev, scenario.world.t_max_s, len(scenario.vehicles))
-                elif kind == "death" and not quiet:
-                    if progress:
-                        progress.done()
-                    print(f"vehicle {ev.get('vehicle')} lost at t = {ev.get('t', 0):.1f} s "
-                          f"({ev.get('reason')})", file=sys.stderr)
+                elif kind == "started":
+                    started = True
                 elif kind == "end":
                     world_end = ev
             sup.poll()
+            if not started:
+                # a vehicle that ends before the fleet started is a start-up failure: stop now
+                early = [c for c in sup.children.values() if c.name != "world" and c.returncode is not None]
+                if early:
+                    c = early[0]
+                    said = RunFolder(run_dir).last_line(RunFolder(run_dir).stderr(c.name))
+                    raise RuntimeError(f"{c.name} exited with code {c.returncode} before the start"
+                                       + (f": {said}" if said else ""))
             if world.returncode is not None:
                 # drain the last events, give the vehicles time to exit on their own
                 time.sleep(0.05)
@@ -271,28 +277,40 @@ def launch(scenario, run_dir: Path, *, quiet: bool = False, inherit_signals: boo
                         world_end = ev
                 if not sup.wait_all(10.0):
                     sup.stop_all()
-                status["status"] = "completed" if world.returncode == 0 else "failed"
+                if world.returncode not in (0, 1):
+                    said = RunFolder(run_dir).last_line(RunFolder(run_dir).stderr("world"))
+                    status["error"] = f"the world process ended with code {world.returncode}" + \
+                        (f": {said}" if said else "")
                 break
     except Exception as exc:
-        status["status"] = "failed"
-        status["error"] = f"{type(exc).__name__}: {exc}"
+        status["error"] = str(exc) if isinstance(exc, RuntimeError) else f"{type(exc).__name__}: {exc}"
     finally:
         if progress:
             progress.done()
         sup.stop_all()
         for s, h in old_handlers.items():
             signal.signal(s, h)
-    record = json.loads((run_dir / "run.json").read_text())
-    summary_path = run_dir / "summary.json"
-    summary = json.loads(summary_path.read_text()) if summary_path.exists() else {}
-    record.update(status)
+    folder = RunFolder(run_dir)
+    record = folder.read_json(folder.record)
+    summary = folder.read_json(folder.summary)
+    exit_codes = {name: c.returncode for name, c in sup.children.items()}
+    interrupted_by = status["status"][len("interrupted ("):-1] if status["status"].startswith("interrupted") else None
+    if not summary and "error" not in status and interrupted_by is None:
+        status["error"] = "the world wrote no summary"
+    state, reason = outcome(summary, error=status.get("error"), interrupted=interrupted_by)
+    said = {name: folder.last_line(folder.stderr(name)) for name in sup.children if name != "world"}
     record.update({
+        "status": state,
+        "reason": reason,
         "ended": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
         "wall_s": time.monotonic() - t0,
-        "exit_codes": {name: c.returncode for name, c in sup.children.items()},
+        "exit_codes": exit_codes,
         "exit_times": {name: c.ended for name, c in sup.children.items()},
         "stop_reason": summary.get("stop_reason"),
         "world_exit": (world_end or {}).get("reason"),
+        "deaths": death_lines(summary, exit_codes, said),
     })
-    (run_dir / "run.json").write_text(json.dumps(record, indent=2))
+    if status.get("error"):
+        record["error"] = status["error"]
+    folder.write_json(folder.record, record)
     return record

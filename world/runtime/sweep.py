@@ -44,6 +44,7 @@ from typing import Any, Callable
 
 import numpy as np
 
+from comms.runfolder import RunFolder
 from config.fields import param
 from config.schema import ConfigError, build, resolve_dataclass
 
@@ -249,33 +250,19 @@ def launch_runner(stop: threading.Event) -> Runner:
 def inprocess_runner(stop: threading.Event) -> Runner:
     """Each run inside this process (``world.runtime.inprocess.run_inprocess``); for quick tests."""
     def run(scenario, run_dir: Path) -> dict:
-        from world.runtime.inprocess import run_inprocess
-        from world.runtime.launcher import prepare_run_dir
-        prepare_run_dir(scenario, run_dir, "inprocess", {"mode": "inprocess"})
-        t0 = time.monotonic()
+        from world.runtime.inprocess import run_inprocess_record
 
         def progress(*_):
             if stop.is_set():
                 raise SweepStopped("sweep interrupted")
-        status, summary, error = "completed", {}, None
-        try:
-            summary = run_inprocess(scenario, run_dir, progress=progress)
-        except Exception as exc:
-            status, error = "failed", f"{type(exc).__name__}: {exc}"
-        (run_dir / "summary.json").write_text(json.dumps(summary, indent=2, default=float))
-        record = json.loads((run_dir / "run.json").read_text())
-        record.update(status=status, wall_s=time.monotonic() - t0, stop_reason=summary.get("stop_reason"))
-        if error:
-            record["error"] = error
-        (run_dir / "run.json").write_text(json.dumps(record, indent=2))
-        return record
+        return run_inprocess_record(scenario, run_dir, progress=progress)
     return run
 
 
 def completed_metrics(run_dir: Path) -> dict | None:
     """The metrics of a finished run folder, or None if it must be (re)run."""
     try:
-        m = json.loads((Path(run_dir) / "metrics.json").read_text())
+        m = json.loads(RunFolder(run_dir).metrics.read_text())
     except (OSError, ValueError):
         return None
     return m if isinstance(m, dict) and m.get("status") == "completed" else None

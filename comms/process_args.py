@@ -7,6 +7,7 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
+from comms.auth import ENV_NAME, secret_from_env
 from config.scenario import Scenario, load_scenario
 from config.schema import ConfigError
 
@@ -25,11 +26,13 @@ class ProcessSetup:
     scenario: Scenario
     endpoint: str
     run_id: str
+    secret: bytes | None
 
 
 def resolve(args: argparse.Namespace) -> ProcessSetup | None:
-    """Load the scenario and find the endpoint and run id; prints one error line and returns None
-    on bad input (the caller exits with code 2)."""
+    """Load the scenario, find the endpoint and run id and read the run secret (``AUVFLEET_SECRET``,
+    required unless ``[zenoh] insecure = true``); prints one error line and returns None on bad
+    input (the caller exits with code 2)."""
     try:
         scenario = load_scenario(args.scenario, seed=args.seed)
     except ConfigError as exc:
@@ -41,4 +44,13 @@ def resolve(args: argparse.Namespace) -> ProcessSetup | None:
         print(f"error: {args.scenario}: zenoh: need --endpoint and --run-id "
               "(or [zenoh] endpoint and run_id in the scenario)", file=sys.stderr)
         return None
-    return ProcessSetup(scenario, endpoint, run_id)
+    try:
+        secret = secret_from_env()
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return None
+    if secret is None and not scenario.zenoh.insecure:
+        print(f"error: {ENV_NAME} is not set: export the run's secret (hex) before starting a fleet "
+              "process, or set [zenoh] insecure = true in the scenario", file=sys.stderr)
+        return None
+    return ProcessSetup(scenario, endpoint, run_id, secret)
