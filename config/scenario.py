@@ -3,19 +3,22 @@
 Format (every section optional except ``[[vehicles]]``; unknown keys are errors)::
 
     [run]        name, seed, description
-    [mission]    waypoint = [x, y] (m, NED), depth_m
+    [mission]    waypoint = [x, y] (m, NED; required), depth_m
+    [criteria]   success criteria (defaults: Simulation 1's), see :class:`Criteria`
     [[vehicles]] id, position = [x, y], depth_m, heading_deg, speed
     [[obstacles]] kind = "circle" | "rectangle" | "ellipse" and its fields (see comms/obstacles.py)
     [[faults]]   vehicle, channels = ["x", "y"], start_s, duration_s      (forced sensor fault bursts)
     [clock] [world] [plant] [measurement_noise] [process_noise] [estimator] [control]
     [guidance] [peers] [channel] [logging] [zenoh]    -> the parameter dataclasses, see SECTIONS
 
-Errors are :class:`config.schema.ConfigError`, one line: ``FILE: KEY: problem``.
+Errors are :class:`config.schema.ConfigError`, one line: ``FILE: KEY: problem``. Every cross-field
+rule is checked when a :class:`Scenario` is built (:meth:`Scenario.check`), so a scenario that
+loads is one that runs. This module is the one composition root of the layers: it alone names
+every package's parameter classes.
 """
 from __future__ import annotations
 
 import dataclasses
-import importlib
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -23,36 +26,56 @@ from typing import Any
 
 import numpy as np
 
+from comms.channel import ChannelParams
+from comms.obstacles import Obstacle, obstacle_from_dict
+from comms.runlog import LogParams
+from comms.zenoh_config import ZenohParams
 from config.fields import param
 from config.schema import ConfigError, build, dump_toml, resolve_dataclass
+from vehicle.control import ControllerGains
+from vehicle.dynamics import AUVParams
+from vehicle.estimation import UKFParams
+from vehicle.guidance.params import GuidanceParams
+from vehicle.noise import MeasurementNoiseParams, ProcessNoiseParams
+from vehicle.peers import PeerParams
 from vehicle.state import STATE_NAMES
+from world.clock import ClockParams
+from world.model import WorldParams
 
-# section name -> "module:Class" of its parameter dataclass (imported lazily)
-SECTIONS: dict[str, str] = {
-    "clock": "world.clock:ClockParams",
-    "world": "world.model:WorldParams",
-    "plant": "vehicle.dynamics:AUVParams",
-    "measurement_noise": "vehicle.noise:MeasurementNoiseParams",
-    "process_noise": "vehicle.noise:ProcessNoiseParams",
-    "estimator": "vehicle.estimation:UKFParams",
-    "control": "vehicle.control:ControllerGains",
-    "guidance": "vehicle.guidance.params:GuidanceParams",
-    "peers": "vehicle.peers:PeerParams",
-    "channel": "comms.channel:ChannelParams",
-    "logging": "comms.runlog:LogParams",
-    "zenoh": "comms.zenoh_config:ZenohParams",
+# The composition root: the one module that names every package's parameter classes (layers,
+# ARCHITECTURE.md). Section name -> its parameter dataclass.
+SECTIONS: dict[str, type] = {
+    "clock": ClockParams,
+    "world": WorldParams,
+    "plant": AUVParams,
+    "measurement_noise": MeasurementNoiseParams,
+    "process_noise": ProcessNoiseParams,
+    "estimator": UKFParams,
+    "control": ControllerGains,
+    "guidance": GuidanceParams,
+    "peers": PeerParams,
+    "channel": ChannelParams,
+    "logging": LogParams,
+    "zenoh": ZenohParams,
 }
+
+MAX_PLANT_SUBSTEPS = 10_000       # plant RK4 steps per sample T
+MAX_SAMPLES_PER_TICK = 100_000    # samples T per world tick
+MAX_TICKS = 2**31                 # ticks of one run
 
 
 def section_class(name: str) -> type:
-    module, cls = SECTIONS[name].split(":")
-    return getattr(importlib.import_module(module), cls)
+    return SECTIONS[name]
 
 
 def _default_block(name: str):
     cls = section_class(name)
     factory = getattr(cls, "default", None)
     return factory() if callable(factory) else cls()
+
+
+def _block(name: str):
+    return field(default_factory=lambda: _default_block(name))
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -68,10 +91,13 @@ class RunInfo:
 
 @dataclass(frozen=True, kw_only=True)
 class Mission:
-    waypoint: tuple[float, float] = param((500.0, 0.0), "m", "sec. 6", "way-point (x north, y east)")
+    waypoint: tuple[float, float] = param(None, "m", "sec. 6",
+                                          "way-point (x north, y east); required: the one source of truth")
     depth_m: float = param(10.0, "m", "sec. 1 'flight ceiling'", "commanded depth of every vehicle")
 
     def __post_init__(self) -> None:
+        if self.waypoint is None:
+            raise ValueError("waypoint is required (waypoint = [x, y], m)")
         if not all(np.isfinite(self.waypoint)):
             raise ValueError("waypoint must be finite")
         if not self.depth_m >= 0:
@@ -118,20 +144,102 @@ class FaultSpec:
 
 
 @dataclass(frozen=True, kw_only=True)
+class Criteria:
+    """Success criteria of a run (issue 7), as data. The defaults are Simulation 1's; sim2.toml sets
+    Simulation 2's (all reach the region, no collision)."""
+
+    region_f: float = param(3.0, "f (cell size)", "sec. 6 outcomes", "radius of the way-point region")
+    all_end_in_region: bool = param(True, "-", "issue 7 (sim1)",
+                                    "every vehicle alive and within the region at the end")
+    all_reach_region: bool = param(False, "-", "issue 7 (sim2)", "every vehicle came within the region")
+    final_formation_max_f: float = param(0.15, "f", "issue 7 (sim1)",
+                                         "final formation error (mean over final_window_s) below this; "
+                                         "0 = not a criterion")
+    final_window_s: float = param(60.0, "s", "issue 7", "window of the final formation error")
+    no_collision: bool = param(True, "-", "issue 7", "no vehicle-vehicle or vehicle-obstacle collision")
+    clearance_positive: bool = param(True, "-", "issue 7 (sim1)", "minimum obstacle clearance > 0")
+
+    def __post_init__(self) -> None:
+        if not 0 < self.region_f < 1e6:
+            raise ValueError("region_f must be in (0, 1e6)")
+        if not 0 <= self.final_formation_max_f < 1e6:
+            raise ValueError("final_formation_max_f must be in [0, 1e6)")
+        if not 0 < self.final_window_s < 1e9:
+            raise ValueError("final_window_s must be > 0")
+
+
+@dataclass(frozen=True, kw_only=True)
+class VehicleBlocks:
+    """What one vehicle's model takes from a scenario (``Scenario.for_vehicle``): its own spec and
+    faults and the blocks a vehicle uses, under the scenario's attribute names."""
+
+    id: int
+    seed: int
+    ids: tuple[int, ...]
+    vehicles: tuple[VehicleSpec, ...]     # this vehicle's spec only
+    faults: tuple[FaultSpec, ...]         # this vehicle's faults only
+    mission: Mission
+    clock: ClockParams
+    plant: AUVParams
+    measurement_noise: MeasurementNoiseParams
+    process_noise: ProcessNoiseParams
+    estimator: UKFParams
+    control: ControllerGains
+    guidance: GuidanceParams
+    peers: PeerParams
+    channel: ChannelParams
+    logging: LogParams
+
+    @property
+    def spec(self) -> VehicleSpec:
+        return self.vehicles[0]
+
+
+@dataclass(frozen=True, kw_only=True)
+class WorldBlocks:
+    """What the referee (``world.core.WorldCore``) takes from a scenario (``Scenario.for_world``)."""
+
+    ids: tuple[int, ...]
+    vehicles: tuple[VehicleSpec, ...]
+    obstacles: tuple[Obstacle, ...]
+    mission: Mission
+    clock: ClockParams
+    world: WorldParams
+    guidance: GuidanceParams      # the cell size f (the default arrival radius is 3 f)
+
+
+@dataclass(frozen=True, kw_only=True)
 class Scenario:
+    """A whole, checked scenario: every block typed, every cross-field rule holds (see
+    :meth:`check`; a Scenario that breaks one cannot be built, ``replace_block`` included)."""
+
     run: RunInfo
     mission: Mission
     vehicles: tuple[VehicleSpec, ...]
-    obstacles: tuple[Any, ...]          # comms.obstacles shapes
+    obstacles: tuple[Obstacle, ...] = ()
     faults: tuple[FaultSpec, ...] = ()
-    blocks: dict[str, Any] = field(default_factory=dict)   # section name -> parameter dataclass
+    criteria: Criteria = field(default_factory=Criteria)
+    clock: ClockParams = _block("clock")
+    world: WorldParams = _block("world")
+    plant: AUVParams = _block("plant")
+    measurement_noise: MeasurementNoiseParams = _block("measurement_noise")
+    process_noise: ProcessNoiseParams = _block("process_noise")
+    estimator: UKFParams = _block("estimator")
+    control: ControllerGains = _block("control")
+    guidance: GuidanceParams = _block("guidance")
+    peers: PeerParams = _block("peers")
+    channel: ChannelParams = _block("channel")
+    logging: LogParams = _block("logging")
+    zenoh: ZenohParams = _block("zenoh")
     source: str = ""
 
-    def __getattr__(self, name: str) -> Any:   # scenario.guidance, scenario.plant, ...
-        blocks = self.__dict__.get("blocks", {})
-        if name in blocks:
-            return blocks[name]
-        raise AttributeError(name)
+    def __post_init__(self) -> None:
+        self.check()
+
+    @property
+    def blocks(self) -> dict[str, Any]:
+        """Section name -> parameter block (read-only view)."""
+        return {name: getattr(self, name) for name in SECTIONS}
 
     @property
     def seed(self) -> int:
@@ -145,15 +253,82 @@ class Scenario:
         return dataclasses.replace(self, run=dataclasses.replace(self.run, seed=int(seed)))
 
     def replace_block(self, name: str, **changes) -> "Scenario":
-        blocks = dict(self.blocks)
-        blocks[name] = dataclasses.replace(blocks[name], **changes)
-        return dataclasses.replace(self, blocks=blocks)
+        if name not in SECTIONS and name not in ("run", "mission", "criteria"):
+            raise KeyError(name)
+        return dataclasses.replace(self, **{name: dataclasses.replace(getattr(self, name), **changes)})
+
+    def for_vehicle(self, vid: int) -> VehicleBlocks:
+        spec = tuple(v for v in self.vehicles if v.id == vid)
+        if not spec:
+            raise KeyError(f"no vehicle with id {vid}")
+        return VehicleBlocks(id=vid, seed=self.seed, ids=tuple(self.ids), vehicles=spec,
+                             faults=tuple(f for f in self.faults if f.vehicle == vid), mission=self.mission,
+                             clock=self.clock, plant=self.plant, measurement_noise=self.measurement_noise,
+                             process_noise=self.process_noise, estimator=self.estimator,
+                             control=self.control, guidance=self.guidance, peers=self.peers,
+                             channel=self.channel, logging=self.logging)
+
+    def for_world(self) -> WorldBlocks:
+        return WorldBlocks(ids=tuple(self.ids), vehicles=self.vehicles, obstacles=self.obstacles,
+                           mission=self.mission, clock=self.clock, world=self.world, guidance=self.guidance)
+
+    # -- the cross-field rules ---------------------------------------------------------------
+    def check(self) -> None:
+        """Every rule a run depends on, so that ``auvfleet validate`` accepts exactly what
+        ``auvfleet run`` can run. Raises :class:`ConfigError` (``FILE: KEY: problem``)."""
+        file = self.source or "<scenario>"
+
+        def fail(key: str, problem: str) -> None:
+            raise ConfigError(file, key, problem)
+
+        if not self.vehicles:
+            fail("vehicles", "at least one [[vehicles]] entry is required")
+        ids = self.ids
+        if len(set(ids)) != len(ids):
+            fail("vehicles", f"ids must be unique, got {ids}")
+        for i, f in enumerate(self.faults):
+            if f.vehicle not in ids:
+                fail(f"faults[{i}].vehicle", f"no vehicle with id {f.vehicle}")
+        T, clock, w = self.guidance.T, self.clock, self.world
+        for key, v in (("guidance.T", T), ("clock.tick_s", clock.tick_s),
+                       ("clock.plant_dt_s", clock.plant_dt_s), ("world.t_max_s", w.t_max_s)):
+            if not (isinstance(v, (int, float)) and np.isfinite(v) and v > 0):
+                fail(key, f"must be a finite number > 0, got {v!r}")
+        ratio = clock.tick_s / T
+        if ratio > MAX_SAMPLES_PER_TICK:
+            fail("clock.tick_s", f"{clock.tick_s} s is more than {MAX_SAMPLES_PER_TICK} samples of "
+                 f"guidance.T = {T} s")
+        if abs(ratio - round(ratio)) > 1e-9 * max(1.0, ratio) or round(ratio) < 1:
+            fail("clock.tick_s", f"{clock.tick_s} s must be a whole multiple of guidance.T = {T} s")
+        sub = T / clock.plant_dt_s
+        if sub > MAX_PLANT_SUBSTEPS:
+            fail("clock.plant_dt_s", f"{clock.plant_dt_s} s gives more than {MAX_PLANT_SUBSTEPS} plant "
+                 f"steps per sample T = {T} s")
+        if abs(sub - round(sub)) > 1e-9 * max(1.0, sub) or round(sub) < 1:
+            fail("clock.plant_dt_s", f"{clock.plant_dt_s} s must divide guidance.T = {T} s into whole steps")
+        if w.t_max_s < clock.tick_s:
+            fail("world.t_max_s", f"{w.t_max_s} s is shorter than one tick ({clock.tick_s} s)")
+        if w.t_max_s / clock.tick_s > MAX_TICKS:
+            fail("world.t_max_s", f"more than {MAX_TICKS} ticks of {clock.tick_s} s")
+        if self.channel.min_interval_s < 0 or not np.isfinite(self.channel.min_interval_s):
+            fail("channel.min_interval_s", "must be finite and >= 0")
+        # geometric sanity: nothing may start inside an obstacle, the way-point must be free
+        wp = np.asarray(self.mission.waypoint, float)
+        for i, ob in enumerate(self.obstacles):
+            d = float(np.atleast_1d(ob.distance_normal(wp[None, :])[0])[0])
+            if d <= 0:
+                fail(f"obstacles[{i}]", f"covers the way-point {tuple(float(c) for c in wp)}")
+            for v in self.vehicles:
+                dv = float(np.atleast_1d(ob.distance_normal(np.asarray(v.position, float)[None, :])[0])[0])
+                if dv <= 0:
+                    fail(f"obstacles[{i}]", f"covers the start of vehicle {v.id}")
 
     def to_dict(self) -> dict:
         """Plain, TOML-able dict of the whole resolved scenario (defaults filled in)."""
-        d: dict[str, Any] = {"run": resolve_dataclass(self.run), "mission": resolve_dataclass(self.mission)}
+        d: dict[str, Any] = {"run": resolve_dataclass(self.run), "mission": resolve_dataclass(self.mission),
+                             "criteria": resolve_dataclass(self.criteria)}
         for name in SECTIONS:
-            d[name] = resolve_dataclass(self.blocks[name])
+            d[name] = resolve_dataclass(getattr(self, name))
         d["vehicles"] = [resolve_dataclass(v) for v in self.vehicles]
         d["obstacles"] = [ob.to_dict() for ob in self.obstacles]
         if self.faults:
@@ -175,19 +350,20 @@ def parse_scenario(doc: dict, *, file: str = "<scenario>") -> Scenario:
     """Build a :class:`Scenario` from a parsed TOML document."""
     if not isinstance(doc, dict):
         raise ConfigError(file, "", "top level must be a table")
-    known = {"run", "mission", "vehicles", "obstacles", "faults", *SECTIONS}
+    known = {"run", "mission", "criteria", "vehicles", "obstacles", "faults", *SECTIONS}
     for key in doc:
         if key not in known:
             import difflib
             close = difflib.get_close_matches(key, known, n=1)
             hint = f" (did you mean {close[0]!r}?)" if close else ""
             raise ConfigError(file, key, f"unknown section{hint}")
-    for key in ("run", "mission", *SECTIONS):
+    for key in ("run", "mission", "criteria", *SECTIONS):
         if key in doc and not isinstance(doc[key], dict):
             raise ConfigError(file, key, f"must be a table ([{key}])")
 
     run = build(RunInfo, doc.get("run", {}), file=file, where="run")
     mission = build(Mission, doc.get("mission", {}), file=file, where="mission")
+    criteria = build(Criteria, doc.get("criteria", {}), file=file, where="criteria")
     blocks = {}
     for name in SECTIONS:
         cls = section_class(name)
@@ -200,39 +376,16 @@ def parse_scenario(doc: dict, *, file: str = "<scenario>") -> Scenario:
 
     vehicles = tuple(build(VehicleSpec, t, file=file, where=f"vehicles[{i}]")
                      for i, t in enumerate(_array_of_tables(doc, "vehicles", file)))
-    if not vehicles:
-        raise ConfigError(file, "vehicles", "at least one [[vehicles]] entry is required")
-    ids = [v.id for v in vehicles]
-    if len(set(ids)) != len(ids):
-        raise ConfigError(file, "vehicles", f"ids must be unique, got {ids}")
-
-    from comms.obstacles import obstacle_from_dict
     obstacles = []
     for i, t in enumerate(_array_of_tables(doc, "obstacles", file)):
         try:
             obstacles.append(obstacle_from_dict(t))
         except (ValueError, TypeError, KeyError) as exc:
             raise ConfigError(file, f"obstacles[{i}]", str(exc)) from None
-    obstacles = tuple(obstacles)
-
     faults = tuple(build(FaultSpec, t, file=file, where=f"faults[{i}]")
                    for i, t in enumerate(_array_of_tables(doc, "faults", file)))
-    for i, f in enumerate(faults):
-        if f.vehicle not in ids:
-            raise ConfigError(file, f"faults[{i}].vehicle", f"no vehicle with id {f.vehicle}")
-
-    # geometric sanity: nothing may start inside an obstacle, the way-point must be free
-    wp = np.asarray(mission.waypoint, float)
-    for i, ob in enumerate(obstacles):
-        d = float(np.atleast_1d(ob.distance_normal(wp[None, :])[0])[0])
-        if d <= 0:
-            raise ConfigError(file, f"obstacles[{i}]", f"covers the way-point {tuple(float(c) for c in wp)}")
-        for v in vehicles:
-            dv = float(np.atleast_1d(ob.distance_normal(np.asarray(v.position, float)[None, :])[0])[0])
-            if dv <= 0:
-                raise ConfigError(file, f"obstacles[{i}]", f"covers the start of vehicle {v.id}")
-    return Scenario(run=run, mission=mission, vehicles=vehicles, obstacles=obstacles, faults=faults,
-                    blocks=blocks, source=file)
+    return Scenario(run=run, mission=mission, criteria=criteria, vehicles=vehicles,
+                    obstacles=tuple(obstacles), faults=faults, source=file, **blocks)
 
 
 def load_scenario(path: str | Path, *, seed: int | None = None) -> Scenario:

@@ -116,6 +116,8 @@ def _convert(tp: Any, value: Any, file: str, path: str) -> Any:
         if type(value) is float or type(value) is int:
             if isinstance(value, float) and math.isnan(value):
                 raise ConfigError(file, path, "NaN is not allowed")
+            if isinstance(value, float) and not math.isfinite(value):
+                raise ConfigError(file, path, "must be finite (no inf)")
             return float(value)
         raise ConfigError(file, path, f"expected float, got {_describe(value)}")
     if tp is str:

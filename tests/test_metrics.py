@@ -22,9 +22,9 @@ PEER_ERR = (0.0, 2.0)          # believed - true peer position -> belief error 2
 PEER_AGE = 1.5
 
 
-def _scenario_toml(name: str, obstacles: list[dict]) -> str:
+def _scenario_toml(name: str, obstacles: list[dict], criteria: str = "") -> str:
     lines = [f'[run]\nname = "{name}"\nseed = 3\n', f"[mission]\nwaypoint = [{WP[0]}, {WP[1]}]\n",
-             f"[guidance]\nf = {F}\n", "[world]\nt_max_s = 1500.0\n"]
+             f"[guidance]\nf = {F}\n", "[world]\nt_max_s = 1500.0\n", criteria]
     for vid, (dx, dy) in OFFSETS.items():
         lines.append(f"[[vehicles]]\nid = {vid}\nposition = [{dx}, {dy}]\n")
     for ob in obstacles:
@@ -51,14 +51,14 @@ def true_state(vid, t, path_shift=None):
 
 
 def make_run(run_dir, *, t_end=400.0, name="sim1-synthetic", dead=None, obstacles=None,
-             path_shift=None, status="completed", truncate=False, late_death=None):
+             path_shift=None, status="completed", truncate=False, late_death=None, criteria=""):
     """Write a run folder: 4 vehicles on an exact square lattice cruising to the way-point.
 
     ``dead = (vid, t)`` kills one vehicle; ``path_shift(vid, t) -> (2,)`` bends true paths."""
     obstacles = [{"kind": "circle", "center": [250.0, 200.0], "radius": 20.0}] if obstacles is None \
         else obstacles
     run_dir.mkdir(parents=True, exist_ok=True)
-    (run_dir / "scenario.toml").write_text(_scenario_toml(name, obstacles))
+    (run_dir / "scenario.toml").write_text(_scenario_toml(name, obstacles, criteria))
     lp = LogParams(flush_every=10_000, flush_s=1000.0)
     ids = sorted(OFFSETS)
     n_steps = int(round(t_end / T))
@@ -160,7 +160,8 @@ def test_arrival_times_and_success(good_run):
         assert m["vehicles"][str(vid)]["arrival_time_s"] == expected_arrival(vid)
     assert m["scalars"]["arrival_time_max_s"] == max(expected_arrival(v) for v in OFFSETS)
     assert m["scalars"]["all_arrived"] is True
-    assert m["success"]["criteria"] == "sim1"
+    assert m["success"]["criteria"] == "scenario"
+    assert sorted(m["success"]["scenario"]) == sorted(m["success"]["sim1"])   # defaults = sim1's
     assert m["scalars"]["success"] is True and m["scalars"]["success_sim2"] is True
     assert m["scalars"]["collisions"] == 0
 
@@ -236,10 +237,15 @@ def test_collision_and_formation_break_detected(tmp_path):
     assert m["scalars"]["formation_error_final"] > 0.05
 
 
-def test_sim2_criteria_chosen_by_name(tmp_path):
-    d = make_run(tmp_path / "s2", t_end=150.0, name="sim2-corridor")
+SIM2_CRITERIA = ("[criteria]\nall_end_in_region = false\nall_reach_region = true\n"
+                 "final_formation_max_f = 0.0\nclearance_positive = false\n")
+
+
+def test_criteria_come_from_the_scenario_not_its_name(tmp_path):
+    d = make_run(tmp_path / "s2", t_end=150.0, name="sim1-but-sim2-criteria", criteria=SIM2_CRITERIA)
     m = compute_metrics(d)
-    assert m["success"]["criteria"] == "sim2"
+    assert sorted(m["success"]["scenario"]) == ["all_reached_within_3f", "no_collision"]
+    assert m["success"]["table"]["all_reach_region"] is True
     # nobody got within 3 f in 150 s (centre at x = 225)
     assert m["scalars"]["success"] is False and m["scalars"]["all_arrived"] is False
     assert m["scalars"]["arrival_time_max_s"] is None

@@ -70,6 +70,8 @@ class VehicleAgent:
     """The pure model of one vehicle of a scenario."""
 
     def __init__(self, scenario, vid: int, log=None) -> None:
+        # the agent takes only its own blocks (config.scenario.VehicleBlocks, same attribute names)
+        scenario = scenario.for_vehicle(vid) if hasattr(scenario, "for_vehicle") else scenario
         self.sc = scenario
         self.id = vid
         spec = next(v for v in scenario.vehicles if v.id == vid)

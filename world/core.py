@@ -18,6 +18,8 @@ from world.model import WorldTracker, sensed
 
 class WorldCore:
     def __init__(self, scenario, log=None) -> None:
+        # the referee takes only its blocks (config.scenario.WorldBlocks, same attribute names)
+        scenario = scenario.for_world() if hasattr(scenario, "for_world") else scenario
         self.sc = scenario
         self.log = log or (lambda kind, **f: None)
         self.obstacles = list(scenario.obstacles)

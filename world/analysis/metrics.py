@@ -22,6 +22,7 @@ JSON: NaN and infinities become ``null``). Definitions are in ``docs/report.md``
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 import tomllib
 from collections import Counter
@@ -62,6 +63,7 @@ class RunContext:
     obstacle_dicts: list = field(default_factory=list)
     channel: dict = field(default_factory=dict)
     t_max: float | None = None
+    criteria: Any = None            # config.scenario.Criteria of the run ([criteria] table)
     warnings: list = field(default_factory=list)
 
 
@@ -102,6 +104,7 @@ def load_context(run_dir: Path, logs: RunLogs) -> RunContext:
         ctx.obstacles = list(scenario.obstacles)
         ctx.obstacle_dicts = [ob.to_dict() for ob in ctx.obstacles]
         ctx.t_max = float(scenario.world.t_max_s)
+        ctx.criteria = scenario.criteria
         try:
             from config.schema import resolve_dataclass
             ctx.channel = resolve_dataclass(scenario.channel)
@@ -112,7 +115,16 @@ def load_context(run_dir: Path, logs: RunLogs) -> RunContext:
         ctx.name = str(run.get("name", ctx.name))
         ctx.seed = run.get("seed")
         ctx.f = float(doc.get("guidance", {}).get("f", _default_f()))
-        ctx.waypoint = np.asarray(doc.get("mission", {}).get("waypoint", (500.0, 0.0)), float)
+        wp = doc.get("mission", {}).get("waypoint")
+        ctx.waypoint = np.asarray(wp if wp is not None else (np.nan, np.nan), float)
+        if wp is None:
+            ctx.warnings.append("no [mission] waypoint in scenario.toml (the world_start record is used)")
+        try:
+            from config.scenario import Criteria
+            from config.schema import build
+            ctx.criteria = build(Criteria, doc.get("criteria", {}), file=str(path), where="criteria")
+        except Exception as exc:
+            ctx.warnings.append(f"[criteria] unreadable ({exc}); defaults used")
         w = doc.get("world", {})
         ctx.arrival_radius = float(w.get("arrival_radius_m", 0.0) or REGION_CELLS * ctx.f)
         ctx.collision_distance = float(w.get("collision_distance_m", 5.3))
@@ -429,7 +441,11 @@ def analyze(run_dir: Path) -> Analysis:
     fe = formation_errors(xy, f)
     fe_mean = np.array([_nanmean(r) if np.isfinite(r).any() else np.nan for r in fe]) if len(t) else np.zeros(0)
     t_end = float(t[-1]) if len(t) else 0.0
-    final_win = t >= t_end - FORMATION_FINAL_WINDOW_S - 1e-9
+    if ctx.criteria is None:
+        from config.scenario import Criteria
+        ctx.criteria = Criteria()
+    crit = ctx.criteria
+    final_win = t >= t_end - crit.final_window_s - 1e-9
     vehicles: dict[str, dict] = {}
     for c, vid in enumerate(ids):
         ok = np.isfinite(dist[:, c])
@@ -523,9 +539,24 @@ def analyze(run_dir: Path) -> Analysis:
             "no_collision": no_collision,
             "clearance_positive": min_clearance is None or min_clearance > 0.0}
     sim2 = {"all_reached_within_3f": reached, "no_collision": no_collision}
-    criteria = "sim2" if ctx.name.lower().startswith("sim2") else "sim1"
     ok1, ok2 = all(sim1.values()), all(sim2.values())
-    success = ok1 if criteria == "sim1" else ok2
+    # the run's own criteria ([criteria] of its scenario; defaults = Simulation 1's)
+    region_c = crit.region_f * f
+    checks: dict[str, bool] = {}
+    if crit.all_end_in_region:
+        checks[f"all_end_within_{crit.region_f:g}f"] = alive_all and all(
+            v["final_dist_m"] is not None and v["final_dist_m"] <= region_c for v in vehicles.values())
+    if crit.all_reach_region:
+        checks[f"all_reached_within_{crit.region_f:g}f"] = bool(vehicles) and all(
+            v["min_dist_m"] is not None and v["min_dist_m"] <= region_c for v in vehicles.values())
+    if crit.final_formation_max_f > 0:
+        checks[f"formation_final_below_{crit.final_formation_max_f:g}"] = \
+            fe_final is not None and fe_final < crit.final_formation_max_f
+    if crit.no_collision:
+        checks["no_collision"] = no_collision
+    if crit.clearance_positive:
+        checks["clearance_positive"] = min_clearance is None or min_clearance > 0.0
+    success = all(checks.values())
 
     status = record.get("status") or ("completed" if world_end else "incomplete")
     lat = comms["overall"]
@@ -559,12 +590,13 @@ def analyze(run_dir: Path) -> Analysis:
                 "f_m": f, "waypoint": ctx.waypoint.tolist(), "arrival_radius_m": ctx.arrival_radius,
                 "channel": ctx.channel},
         "scalars": scalars,
-        "success": {"criteria": criteria, "success": success, "sim1": sim1, "sim2": sim2},
+        "success": {"criteria": "scenario", "scenario": checks, "table": plain(dataclasses.asdict(crit)),
+                    "success": success, "sim1": sim1, "sim2": sim2},
         "vehicles": vehicles,
         "collisions": {"world": world_coll, "recomputed": recomputed,
                        "world_min_clearance_m": summary.get("min_clearance"),
                        "world_min_separation_m": summary.get("min_separation")},
-        "formation": {"f_m": f, "final": fe_final, "final_window_s": FORMATION_FINAL_WINDOW_S,
+        "formation": {"f_m": f, "final": fe_final, "final_window_s": crit.final_window_s,
                       "series": {"t": t.tolist(), "mean": fe_mean.tolist()}},
         "estimation": estimation,
         "peers": {"overall": peer_overall, "links": plinks},

@@ -273,7 +273,7 @@ def report_markdown(m: dict, figures: list[str]) -> str:
     lines = [f"# Run report: {run['name']} (seed {run['seed']})", "",
              f"Status **{m['status']}**, stop reason: {run.get('stop_reason') or 'n/a'}, "
              f"simulated {_fmt(run['t_end_s'], 's', 5)}, wall {_fmt(run.get('wall_s'), 's')}.", "",
-             f"**Outcome ({ok['criteria']} criteria): {'success' if ok['success'] else 'failure'}** — " +
+             f"**Outcome (the scenario's [criteria]): {'success' if ok['success'] else 'failure'}** — " +
              ", ".join(f"{k.replace('_', ' ')}: {_fmt(v)}" for k, v in crit.items()), "",
              "| metric | value |", "|---|---|"]
     rows = [

@@ -1,0 +1,68 @@
+"""Every cross-field rule is checked when a scenario loads (issue 10): ``auvfleet validate`` accepts
+exactly what ``auvfleet run`` can run, and refuses the rest with one line ``FILE: KEY: problem``."""
+from __future__ import annotations
+
+import pytest
+
+from config.scenario import builtin_scenario, load_scenario
+from config.schema import ConfigError
+from world.runtime.cli import main
+
+pytestmark = pytest.mark.unit
+
+SIM1 = builtin_scenario("sim1").read_text()
+
+
+def _with(section: str, body: str) -> str:
+    assert f"[{section}]" not in SIM1 or section == "world"
+    return SIM1 + f"\n[{section}]\n{body}\n"
+
+
+CASES = {
+    "tick_not_multiple_of_T": (_with("clock", "tick_s = 0.3"), "clock.tick_s", "whole multiple"),
+    "tick_huge": (_with("clock", "tick_s = 1e300"), "clock.tick_s", "samples"),
+    "plant_step_tiny": (_with("clock", "plant_dt_s = 1e-300"), "clock.plant_dt_s", "plant steps"),
+    "plant_step_not_dividing_T": (_with("clock", "plant_dt_s = 0.15"), "clock.plant_dt_s", "divide"),
+    "infinite_value": (_with("channel", "delay_s = inf"), "channel.delay_s", "finite"),
+    "nan_value": (_with("channel", "jitter_s = nan"), "channel.jitter_s", "NaN"),
+    "no_waypoint": (SIM1.replace("waypoint = [600.0, 15.0]", ""), "mission", "waypoint"),
+    "duplicate_ids": (SIM1 + "\n[[vehicles]]\nid = 0\nposition = [5.0, 5.0]\n", "vehicles", "unique"),
+    "t_max_below_a_tick": (SIM1.replace("t_max_s = 1200.0", "t_max_s = 0.5"), "world.t_max_s", "tick"),
+    "bad_criteria": (_with("criteria", "region_f = -1.0"), "criteria", "region_f"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(CASES))
+def test_a_scenario_that_cannot_run_does_not_load(case, tmp_path, capsys):
+    text, key, problem = CASES[case]
+    path = tmp_path / f"{case}.toml"
+    path.write_text(text)
+    with pytest.raises(ConfigError) as err:
+        load_scenario(path)
+    line = str(err.value)
+    assert "\n" not in line and str(path) in line and key in line and problem.lower() in line.lower(), line
+    assert main(["validate", str(path)]) == 2
+    out = capsys.readouterr()
+    assert out.out == "" and len(out.err.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize("name", ["sim1", "sim2"])
+def test_the_shipped_scenarios_validate(name, capsys):
+    assert main(["validate", name]) == 0
+    assert "ok" in capsys.readouterr().out
+
+
+def test_replace_block_checks_the_rules_too():
+    sc = load_scenario(builtin_scenario("sim1"))
+    with pytest.raises(ConfigError, match="whole multiple"):
+        sc.replace_block("clock", tick_s=0.3)
+    assert sc.replace_block("clock", tick_s=0.4).clock.tick_s == 0.4
+
+
+def test_blocks_for_the_agent_and_the_world_are_narrow():
+    sc = load_scenario(builtin_scenario("sim1"))
+    vb, wb = sc.for_vehicle(2), sc.for_world()
+    assert [v.id for v in vb.vehicles] == [2] and vb.spec.id == 2
+    assert not hasattr(vb, "zenoh") and not hasattr(vb, "world") and not hasattr(vb, "obstacles")
+    assert not hasattr(wb, "estimator") and not hasattr(wb, "channel")
+    assert vb.guidance is sc.guidance and wb.world is sc.world
