@@ -8,7 +8,8 @@ py=${PYTHON:-/work/main/.venv/bin/python}
 order=${ORDER:-$(for s in $(seq 1 20); do echo "sim1 $s"; echo "sim2 $s"; done)}
 echo "$order" |
   xargs -P "${JOBS:-2}" -n 2 sh -c '
-    d="$1/$3-$4"; [ -f "$d/summary.json" ] && exit 0; rm -rf "$d"
+    d="$1/$3-$4"; [ -f "$d/summary.json" ] && exit 0
+    mkdir "$d.lock" 2>/dev/null || exit 0; rm -rf "$d"  # another worker has it
     cli=world.cli; [ -d "$0/world/runtime" ] && cli=world.runtime.cli
     cd "$0" && PYTHONPATH="$0" nice -n 10 "$2" -m $cli run "$3" --seed "$4" --inprocess \
-      --no-report --quiet --out "$d" > "$d.log" 2>&1' "$src" "$out" "$py"
+      --no-report --quiet --out "$d" > "$d.log" 2>&1; rmdir "$d.lock"' "$src" "$out" "$py"

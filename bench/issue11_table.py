@@ -88,10 +88,17 @@ def main(argv=None) -> int:
             d = root / f"{sc}-{seed}"
             if not (d / "summary.json").exists():
                 continue
-            m = compute_metrics(d)["scalars"]
-            row = dict(seed=seed, success=bool(m["success"]),
+            full = compute_metrics(d)
+            m = full["scalars"]
+            # the chapter scenario's own criteria (README, issue 7), whatever the run folder's
+            # scenario.toml says (runs from before the [criteria] table default to sim1's)
+            crit = full["success"].get(sc)
+            ok = all(crit.values()) if isinstance(crit, dict) else bool(m["success"])
+            row = dict(seed=seed, success=ok,
                        collisions=int(m["collisions"]) + int(m["collisions_world"]),
-                       fe=m["formation_error_final"], **parking_stats(d))
+                       fe=m["formation_error_final"], clearance=m["min_clearance_m"],
+                       separation=m["min_separation_m"], last_arrival=m["arrival_time_max_s"],
+                       **parking_stats(d))
             if sc == "sim2":
                 row["east"] = circle_sides(d)
             rows.append(row)
@@ -112,6 +119,15 @@ def main(argv=None) -> int:
             c = Counter(r["east"] for r in rows)
             s.append("  first obstacle, vehicles east of it (runs): " +
                      ", ".join(f"{k}: {v}" for k, v in sorted(c.items(), key=lambda kv: (kv[0] is None, kv[0] or 0))))
+        s.append("  | seed | success | final formation error (f) | min obstacle clearance (m) | min separation (m) "
+                 "| collisions | last arrival (s) | parking |r_c| at limit |")
+        s.append("  |---|---|---|---|---|---|---|---|")
+        for r in rows:
+            def f1(v, fmt):
+                return "-" if v is None else format(v, fmt)
+            s.append(f"  | {r['seed']} | {'yes' if r['success'] else 'no'} | {f1(r['fe'], '.3f')} | "
+                     f"{f1(r['clearance'], '.1f')} | {f1(r['separation'], '.1f')} | {r['collisions']} | "
+                     f"{f1(r['last_arrival'], '.0f')} | {r['at_limit']} |")
         s.append("  per seed: " + " ".join(
             f"{r['seed']}:{'ok' if r['success'] else 'FAIL'}/{r['fe'] if r['fe'] is None else round(r['fe'], 3)}"
             f"/c{r['collisions']}/L{r['at_limit']}" + (f"/e{r['east']}" if sc == "sim2" else "") for r in rows))
