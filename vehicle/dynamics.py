@@ -38,6 +38,8 @@ import types
 import numpy as np
 
 from config.fields import param
+from vehicle import kernels
+from vehicle.kernels import plant as kplant
 
 _T1 = "Table 1"
 _MSS = "MSS npsauv.m (Fossen), per SEED-NOTES"
@@ -265,6 +267,16 @@ class AUVParams:
         """Precomputed constants of ``derivative`` (built once per parameter set)."""
         return _precompute(self)
 
+    @functools.cached_property
+    def packed(self) -> np.ndarray:
+        """The constants of ``derivative`` as one float64 array for the compiled kernels."""
+        return kplant.pack(self)
+
+    @functools.cached_property
+    def rhs(self) -> "PlantRHS":
+        """``rhs(x, u) = derivative(x, u, self)``; ``rk4_step(self.rhs, ...)`` runs the compiled RK4."""
+        return PlantRHS(self)
+
 
 def _skew(a: np.ndarray) -> np.ndarray:
     """S(a) with S(a) b = a x b."""
@@ -408,7 +420,38 @@ def _precompute(p: AUVParams) -> types.SimpleNamespace:
     )
 
 
+class PlantRHS:
+    """The plant's right-hand side ``f(x, u)`` for one parameter set (what ``rk4_step`` integrates).
+
+    ``vehicle.integrator.rk4_step`` recognizes it (``plant_params``) and runs the whole RK4 in one
+    compiled call; any other callable is integrated stage by stage in numpy."""
+
+    __slots__ = ("plant_params",)
+
+    def __init__(self, params: AUVParams) -> None:
+        self.plant_params = params
+
+    def __call__(self, x, u) -> np.ndarray:
+        return derivative(x, u, self.plant_params)
+
+
 def derivative(x, u, params: AUVParams = AUVParams()) -> np.ndarray:  # noqa: B008 - immutable default
+    """State derivative ``xdot`` of eqs. 31-40; the compiled kernel unless the numpy backend is
+    selected (``vehicle.kernels``); :func:`derivative_reference` is the numpy oracle."""
+    if kernels.compiled():
+        x = np.asarray(x, dtype=np.float64)
+        U = kplant.as_inputs(u)
+        X2 = np.ascontiguousarray(x.reshape(-1, 12))
+        if X2.shape[0] == 1 and U.shape[0] > 1:
+            X2 = np.ascontiguousarray(np.broadcast_to(X2, (U.shape[0], 12)))
+        elif U.shape[0] != 1 and U.shape[0] != X2.shape[0]:
+            raise ValueError(f"x and u batches differ: {X2.shape[0]} vs {U.shape[0]}")
+        out = kplant.derivative_batch(X2, U, params.packed)
+        return out[0] if (x.ndim == 1 and np.ndim(u) == 1) else out
+    return derivative_reference(x, u, params)
+
+
+def derivative_reference(x, u, params: AUVParams = AUVParams()) -> np.ndarray:  # noqa: B008
     """State derivative ``xdot`` of eqs. 31-40 (dynamics) and the Euler zyx kinematics.
 
     ``x``: (12,) or (N, 12) in ``vehicle.state`` order; ``u``: (3,)|(N,3)|(5,)|(N,5) as

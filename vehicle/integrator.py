@@ -5,6 +5,9 @@ from typing import Callable
 
 import numpy as np
 
+from vehicle import kernels
+from vehicle.kernels import plant as kplant
+
 Derivative = Callable[[np.ndarray, np.ndarray], np.ndarray]
 
 
@@ -13,7 +16,29 @@ def rk4_step(f: Derivative, x, u, dt: float, substeps: int = 1) -> np.ndarray:
 
     ``f(x, u) -> xdot`` must accept whatever shape ``x`` has ((12,) or (N, 12) for the plant), so a
     batch of states is integrated with one ``f`` call per stage.
+
+    If ``f`` is the plant's right-hand side (``AUVParams.rhs``, anything with ``plant_params``) and
+    the compiled backend is active (``vehicle.kernels``), the whole step is one compiled call
+    (``vehicle.kernels.plant.rk4`` / ``rk4_batch``); :func:`rk4_step_reference` is the numpy oracle.
     """
+    if substeps < 1:
+        raise ValueError(f"substeps must be >= 1, got {substeps}")
+    plant = getattr(f, "plant_params", None)
+    if plant is not None and kernels.compiled():
+        x = np.asarray(x, dtype=np.float64)
+        U = kplant.as_inputs(u)
+        if x.ndim == 1 and U.shape[0] == 1:
+            return kplant.rk4(x, U[0], float(dt), int(substeps), plant.packed)
+        X2 = np.ascontiguousarray(x.reshape(-1, 12))
+        if X2.shape[0] == 1 and U.shape[0] > 1:
+            X2 = np.ascontiguousarray(np.broadcast_to(X2, (U.shape[0], 12)))
+        out = kplant.rk4_batch(X2, U, float(dt), int(substeps), plant.packed)
+        return out.reshape(x.shape) if x.ndim == 2 or U.shape[0] == 1 else out
+    return rk4_step_reference(f, x, u, dt, substeps)
+
+
+def rk4_step_reference(f: Derivative, x, u, dt: float, substeps: int = 1) -> np.ndarray:
+    """The numpy RK4 of :func:`rk4_step`: one ``f`` call per stage, batch-transparent."""
     if substeps < 1:
         raise ValueError(f"substeps must be >= 1, got {substeps}")
     x = np.asarray(x, dtype=float)

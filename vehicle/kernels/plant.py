@@ -1,0 +1,252 @@
+"""Compiled NPS AUV II plant: the 6-DOF derivative (eqs. 31-40) and RK4 with sub-steps.
+
+The same arithmetic as the numpy reference ``vehicle.dynamics.derivative`` (the oracle, see
+``tests/test_kernels_plant.py``), written as scalar loops over one state so that a batch of sigma
+points costs no temporaries:
+
+    F = C_e (e (x) e) + X_prop + F_crossflow + F_restoring,   nu_dot = M^-1 F,
+
+with the bilinear terms of eqs. 31-36 as the non-zero entries of ``C_e`` (a list of
+``(i, j, row, coefficient)``), the cross-flow integrals by the same Gauss-Legendre nodes, and the
+Euler zyx kinematics. Every constant comes from one float64 array built once per ``AUVParams``
+(:func:`pack`, cached as ``AUVParams.packed``); no Python object crosses into compiled code.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+# -- layout of the packed parameter array --------------------------------------------------------
+_K = 0            # Gauss-Legendre nodes of the cross-flow integrals
+_PROP = 1         # rho/2 L^2 C_d0 (eq. 38)
+_K2 = 2           # k_prop^2
+_EPS_A = 3        # C_t1 k_prop^2 (eq. 40)
+_EPS_INV_D = 4    # 1 / (sqrt(C_t1 + 1) - 1) (eq. 39)
+_CMIN = 5         # |cos theta| floor
+_CDY = 6          # rho/2 C_dy h
+_CDZ = 7          # rho/2 C_dz b
+_NTERMS = 8       # number of non-zero bilinear terms (grouped by force row)
+_OFF_XK = 9       # offsets of the node positions, weights and bilinear terms
+_OFF_WK = 10
+_OFF_TERMS = 11   # terms: (i, j, coefficient) with i, j stored as int64 bit patterns
+_ROWS = 12        # 7 entries 12..18: start of each force row's terms (relative), then the end
+_MINV = 20        # 6x6 inverse mass matrix, row-major
+_G = 56           # 3x6 restoring-force matrix, row-major
+_HEADER = 74
+
+
+def pack(params) -> np.ndarray:
+    """All constants of the derivative of ``params`` (an ``AUVParams``) in one read-only float64 array."""
+    c = params.consts
+    K = int(c.K)
+    C = np.asarray(c.C_e)                                   # (144, 6)
+    nz = np.argwhere(C.T != 0.0)                            # (force row, flat pair index), by row
+    terms = np.empty((len(nz), 3))
+    for t, (row, ij) in enumerate(nz):
+        terms[t] = (ij // 12, ij % 12, C[ij, row])
+    starts = np.searchsorted(nz[:, 0], np.arange(7))
+    off_xk = _HEADER
+    off_wk = off_xk + K
+    off_terms = off_wk + K
+    pk = np.zeros(off_terms + terms.size)
+    pk[_K] = K
+    pk[_PROP] = c.prop_gain
+    pk[_K2] = c.k2
+    pk[_EPS_A] = c.eps_a
+    pk[_EPS_INV_D] = c.eps_inv_d
+    pk[_CMIN] = c.cmin
+    pk[_CDY] = c.num_cf[0, 0]
+    pk[_CDZ] = c.num_cf[K, 0]
+    pk[_NTERMS] = len(nz)
+    pk[_ROWS:_ROWS + 7] = starts
+    pk[_OFF_XK], pk[_OFF_WK], pk[_OFF_TERMS] = off_xk, off_wk, off_terms
+    pk[_MINV:_MINV + 36] = np.ascontiguousarray(c.MinvT.T).ravel()
+    pk[_G:_G + 18] = np.asarray(c.G).ravel()
+    pk[off_xk:off_wk] = c.xk
+    pk[off_wk:off_terms] = c.wk
+    pk[off_terms:] = terms.ravel()
+    idx = pk[off_terms:].view(np.int64).reshape(-1, 3)     # the pair indices as int64 bit patterns
+    idx[:, 0] = terms[:, 0].astype(np.int64)
+    idx[:, 1] = terms[:, 1].astype(np.int64)
+    pk.setflags(write=False)
+    return pk
+
+
+@njit(cache=True, nogil=True)
+def deriv_into(x, u, pk, out):
+    """``out[:] = xdot(x, u)``: ``x`` (12,), ``u`` (5,) ``[d_r, d_s, n, d_bp, d_bs]``, ``pk`` from :func:`pack`."""
+    e = np.empty(12)
+    F = np.empty(6)
+    _deriv(x, u, pk, out, e, F)
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _deriv(x, u, pk, out, e, F):
+    """:func:`deriv_into` with scratch ``e`` (12,) and ``F`` (6,) supplied."""
+    uu = x[0]
+    vv = x[1]
+    ww = x[2]
+    pp = x[3]
+    q = x[4]
+    r = x[5]
+    ds = u[1]
+    n = u[2]
+    # feature vector e (vehicle.dynamics module docstring)
+    for i in range(6):
+        e[i] = x[i]
+    e[6] = uu * u[0]
+    e[7] = uu * u[1]
+    e[8] = uu * u[3]
+    e[9] = uu * u[4]
+    au = abs(uu)
+    sgn = 1.0 if n > 0.0 else (-1.0 if n < 0.0 else (0.0 if n == 0.0 else n))
+    # u eps(n), eqs. 39-40, finite and continuous at u = 0
+    eps_u = sgn * (math.sqrt(pk[_EPS_A] * n * n + uu * uu) - au) * pk[_EPS_INV_D] - uu
+    e[10] = eps_u
+    e[11] = eps_u * ds
+    # bilinear terms of eqs. 31-36 and the rigid-body Coriolis terms
+    o = int(pk[_OFF_TERMS])
+    pki = pk.view(np.int64)              # term t: pair indices (int64 bits) at o + 3t, o + 3t + 1
+    for row in range(6):
+        acc = 0.0
+        for t in range(int(pk[_ROWS + row]), int(pk[_ROWS + row + 1])):
+            b = o + 3 * t
+            acc += (e[pki[b]] * e[pki[b + 1]]) * pk[b + 2]
+        F[row] = acc
+    # eq. 38: rho/2 L^2 u^2 X_prop = rho/2 L^2 C_d0 (0.012^2 n|n| - u|u|)
+    F[0] += pk[_PROP] * (pk[_K2] * n * abs(n) - uu * au)
+    # cross-flow drag, eqs. 32-37 (Gauss-Legendre quadrature over the hull)
+    K = int(pk[_K])
+    oxk = int(pk[_OFF_XK])
+    owk = int(pk[_OFF_WK])
+    cdy = pk[_CDY]
+    cdz = pk[_CDZ]
+    fy = 0.0
+    fz = 0.0
+    fm = 0.0
+    fn = 0.0
+    for k in range(K):
+        xk = pk[oxk + k]
+        wk = pk[owk + k]
+        vl = vv + xk * r                 # local cross-flow (eq. 37)
+        wl = ww + (-xk) * q
+        vl2 = vl * vl
+        wl2 = wl * wl
+        D = (vl2 * cdy + wl2 * cdz) / (math.sqrt(vl2 + wl2) + 1e-12)
+        a = vl * D
+        c = wl * D
+        fy += a * (-wk)                  # Y = -int D (v + x r) dx
+        fz += c * (-wk)                  # Z = -int D (w - x q) dx
+        fm += c * (wk * xk)              # M = +int D (w - x q) x dx
+        fn += a * (-wk * xk)             # N = -int D (v + x r) x dx
+    F[1] += fy
+    F[2] += fz
+    F[4] += fm
+    F[5] += fn
+    # restoring forces and moments
+    sphi = math.sin(x[9])
+    sth = math.sin(x[10])
+    spsi = math.sin(x[11])
+    cphi = math.cos(x[9])
+    cth = math.cos(x[10])
+    cpsi = math.cos(x[11])
+    g0 = sth
+    g1 = cth * sphi
+    g2 = cth * cphi
+    for j in range(6):
+        F[j] += g0 * pk[_G + j] + g1 * pk[_G + 6 + j] + g2 * pk[_G + 12 + j]
+    # M nu_dot = F
+    for i in range(6):
+        s = 0.0
+        for j in range(6):
+            s += F[j] * pk[_MINV + 6 * i + j]
+        out[i] = s
+    # kinematics, Euler zyx: position rates R(phi, theta, psi) [u v w] as three plane rotations
+    a1 = vv * cphi - ww * sphi
+    a2 = vv * sphi + ww * cphi
+    b0 = uu * cth + a2 * sth
+    out[6] = b0 * cpsi - a1 * spsi
+    out[7] = b0 * spsi + a1 * cpsi
+    out[8] = a2 * cth - uu * sth
+    # Euler-angle rates, |cos theta| floored to keep them finite near theta = +-90 deg
+    t1 = q * sphi + r * cphi
+    cmin = pk[_CMIN]
+    cth_g = max(cth, cmin) if cth >= 0.0 else min(cth, -cmin)
+    out[9] = pp + t1 * (sth / cth_g)
+    out[10] = q * cphi - r * sphi
+    out[11] = t1 / cth_g
+
+
+@njit(cache=True, nogil=True)
+def derivative_batch(X, U, pk):
+    """``xdot`` of every row of ``X`` (N, 12); ``U`` (N, 5) or (1, 5) (one input row for all)."""
+    N = X.shape[0]
+    out = np.empty((N, 12))
+    one = U.shape[0] == 1
+    for i in range(N):
+        deriv_into(X[i], U[0] if one else U[i], pk, out[i])
+    return out
+
+
+@njit(cache=True, nogil=True)
+def _rk4_row(x, u, h, substeps, pk, out, k1, k2, k3, k4, tmp):
+    """RK4 of one state over ``substeps`` steps of ``h`` (the numpy reference's arithmetic)."""
+    e = np.empty(12)
+    F = np.empty(6)
+    h2 = 0.5 * h
+    h6 = h / 6.0
+    for i in range(12):
+        out[i] = x[i]
+    for _ in range(substeps):
+        _deriv(out, u, pk, k1, e, F)
+        for i in range(12):
+            tmp[i] = out[i] + h2 * k1[i]
+        _deriv(tmp, u, pk, k2, e, F)
+        for i in range(12):
+            tmp[i] = out[i] + h2 * k2[i]
+        _deriv(tmp, u, pk, k3, e, F)
+        for i in range(12):
+            tmp[i] = out[i] + h * k3[i]
+        _deriv(tmp, u, pk, k4, e, F)
+        for i in range(12):
+            out[i] = out[i] + h6 * ((k1[i] + 2.0 * (k2[i] + k3[i])) + k4[i])
+
+
+@njit(cache=True, nogil=True)
+def rk4(x, u, dt, substeps, pk):
+    """One state ``x`` (12,) advanced by ``dt`` in ``substeps`` RK4 steps, ``u`` (5,) held."""
+    out = np.empty(12)
+    w = np.empty((5, 12))
+    _rk4_row(x, u, dt / substeps, substeps, pk, out, w[0], w[1], w[2], w[3], w[4])
+    return out
+
+
+@njit(cache=True, nogil=True)
+def rk4_batch(X, U, dt, substeps, pk):
+    """Every row of ``X`` (N, 12) advanced by ``dt`` in ``substeps`` RK4 steps; ``U`` (N, 5) or (1, 5)."""
+    N = X.shape[0]
+    out = np.empty((N, 12))
+    w = np.empty((5, 12))
+    one = U.shape[0] == 1
+    h = dt / substeps
+    for i in range(N):
+        _rk4_row(X[i], U[0] if one else U[i], h, substeps, pk, out[i], w[0], w[1], w[2], w[3], w[4])
+    return out
+
+
+def as_inputs(u) -> np.ndarray:
+    """Actuators ``(3,)|(5,)|(N,3)|(N,5)`` as a C-contiguous float64 ``(M, 5)`` array (bow planes 0)."""
+    u = np.asarray(u, dtype=np.float64)
+    U2 = u.reshape(-1, u.shape[-1])
+    if U2.shape[1] == 5:
+        return np.ascontiguousarray(U2)
+    if U2.shape[1] != 3:
+        raise ValueError(f"u must have 3 or 5 inputs, got {U2.shape[1]}")
+    out = np.zeros((U2.shape[0], 5))
+    out[:, :3] = U2
+    return out
+
+
+__all__ = ["pack", "deriv_into", "derivative_batch", "rk4", "rk4_batch", "as_inputs"]
