@@ -13,6 +13,9 @@
 - The covariance is symmetrized after every step; if its Cholesky factorization fails it is repaired
   by eigenvalue clipping and ``repairs`` is incremented. A non-finite result of either step is
   rejected (the filter keeps its previous, finite state) and counted.
+- With the compiled backend (``vehicle.kernels``, the default) the algebra of both steps runs in
+  ``vehicle.kernels.ukf`` (same scheme, same numbers to round-off); the numpy code below stays as
+  the reference (``AUVFLEET_KERNELS=numpy``, or ``model=...``); the rare repairs run in numpy in both.
 """
 from __future__ import annotations
 
@@ -22,7 +25,10 @@ from typing import Any
 import numpy as np
 
 from config.fields import param
-from vehicle.dynamics import AUVParams, derivative
+from vehicle import kernels
+from vehicle.dynamics import AUVParams
+from vehicle.kernels import plant as kplant
+from vehicle.kernels import ukf as kukf
 from vehicle.estimation.psd import ensure_pd, symmetrize
 from vehicle.estimation.sigma import AngleAware, BatchedMerweSigmaPoints, cross_covariance, unscented_transform
 from vehicle.integrator import rk4_step
@@ -151,7 +157,14 @@ class SPUKF:
         }
         self._consecutive_gated = np.zeros(N_STATES, dtype=int)
         self.sigmas_f = self.points.sigma_points(self.x, self.P)
-        self._f = model if model is not None else (lambda X, U: derivative(X, U, plant_params))
+        self._model = model
+        self._f = model if model is not None else plant_params.rhs
+        self._c = params.alpha ** 2 * (N_STATES + params.kappa)     # n + lambda (Table 2, 0.4)
+        self._Wm = np.ascontiguousarray(self.Wm, dtype=np.float64)
+        self._Wc = np.ascontiguousarray(self.Wc, dtype=np.float64)
+
+    def _compiled(self) -> bool:
+        return self._model is None and kernels.compiled()
 
     # ------------------------------------------------------------------ helpers
     def _set_covariance(self, P: np.ndarray) -> None:
@@ -161,15 +174,19 @@ class SPUKF:
             self.counts["repairs"] = self.repairs
         self.P = P
 
+    def _repair_for_sigma_points(self) -> None:
+        """P is kept PD, so a failed factorization is round-off: clip its eigenvalues."""
+        w, V = np.linalg.eigh(symmetrize(self.P))
+        top = float(np.max(np.abs(w))) or 1.0
+        self.P = symmetrize((V * np.maximum(w, 1e-9 * top)) @ V.T)
+        self.repairs += 1
+        self.counts["repairs"] = self.repairs
+
     def _sigma_points(self) -> np.ndarray:
         try:
             return self.points.sigma_points(self.x, self.P)
         except np.linalg.LinAlgError:      # P is kept PD, so only after round-off: repair and retry
-            w, V = np.linalg.eigh(symmetrize(self.P))
-            top = float(np.max(np.abs(w))) or 1.0
-            self.P = symmetrize((V * np.maximum(w, 1e-9 * top)) @ V.T)
-            self.repairs += 1
-            self.counts["repairs"] = self.repairs
+            self._repair_for_sigma_points()
             return self.points.sigma_points(self.x, self.P)
 
     # ------------------------------------------------------------------ Table 2
@@ -178,6 +195,9 @@ class SPUKF:
         u = np.asarray(u_act, dtype=float)
         if u.ndim != 1 or u.shape[0] not in (3, 5) or not np.all(np.isfinite(u)):
             raise ValueError("u_act must be a finite (3,) or (5,) actuator vector")
+        if self._compiled():
+            self._predict_compiled(u)
+            return
         with np.errstate(all="ignore"):                                    # finiteness checked below
             X = self._sigma_points()                                        # 2.1.1
             Xf = rk4_step(self._f, X, u, self.dt, self.params.substeps)    # 2.2.1, batched
@@ -201,6 +221,8 @@ class SPUKF:
         y = np.asarray(y, dtype=float)
         if y.shape != (N_STATES,):
             raise ValueError("y must have 12 channels")
+        if self._compiled():
+            return self._update_compiled(y)
         finite = np.isfinite(y)
         with np.errstate(all="ignore"):                                    # finiteness checked below
             X = self._sigma_points()                                        # 2.2.4: re-draw
@@ -243,6 +265,57 @@ class SPUKF:
         self.counts["nan_dropped"] += ~finite
         self.counts["gated"] += gated
         return UpdateReport(used=used, nan_dropped=~finite, gated=gated, innovation=nu, S_diag=S_diag)
+
+    # ------------------------------------------------------------------ compiled paths
+    def _predict_compiled(self, u: np.ndarray) -> None:
+        """:meth:`predict` through ``vehicle.kernels.ukf.predict`` (same steps, same repairs)."""
+        u5 = kplant.as_inputs(u)[0]
+        pk = self.plant_params.packed
+        for attempt in range(2):
+            status, Xf, x, P, pd = kukf.predict(self.x, self.P, u5, self._Wm, self._Wc, self.Q, self._c,
+                                                self.dt, int(self.params.substeps), pk)
+            if status != kukf.SIGMA_FAILED:
+                break
+            if attempt == 0:
+                self._repair_for_sigma_points()
+        self.counts["predict"] += 1
+        if status != kukf.OK:                       # keep the (finite) estimate, inflate P by Q
+            self.counts["rejected_steps"] += 1
+            self._set_covariance(self.P + self.Q)
+            return
+        self.sigmas_f = Xf
+        self.x = x
+        if pd:
+            self.P = P                              # symmetrized, Cholesky-checked in the kernel
+        else:
+            self._set_covariance(P)
+
+    def _update_compiled(self, y: np.ndarray) -> UpdateReport:
+        """:meth:`update` through ``vehicle.kernels.ukf.update`` (same gate, same bookkeeping)."""
+        g2 = float(self.params.gate_sigma) ** 2
+        release = int(self.params.gate_release)
+        for attempt in range(2):
+            status, x, P, pd, used, nan_dropped, gated, nu, S_diag = kukf.update(
+                self.x, self.P, y, self.R, self._Wm, self._Wc, self._c, g2, self._consecutive_gated, release)
+            if status != kukf.SIGMA_FAILED:
+                break
+            if attempt == 0:
+                self._repair_for_sigma_points()
+        if status == kukf.OK:
+            if used.any():
+                self.x = x
+                if pd:
+                    self.P = P
+                else:
+                    self._set_covariance(P)
+        else:                                       # keep the prior; count it
+            self.counts["rejected_steps"] += 1
+            used = np.zeros(N_STATES, dtype=bool)
+        self.counts["update"] += 1
+        self.counts["used"] += used
+        self.counts["nan_dropped"] += nan_dropped
+        self.counts["gated"] += gated
+        return UpdateReport(used=used, nan_dropped=nan_dropped, gated=gated, innovation=nu, S_diag=S_diag)
 
     def step(self, u_act, y) -> UpdateReport:
         """``predict(u_act)`` then ``update(y)``."""
