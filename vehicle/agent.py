@@ -26,7 +26,6 @@ from comms.messages import Estimate
 from config.seeding import rng
 from vehicle import state as S
 from vehicle.control import ControllerState, autopilot
-from vehicle.dynamics import derivative
 from vehicle.estimation import SPUKF
 from vehicle.guidance.conditioning import condition
 from vehicle.guidance.field import total_force
@@ -206,8 +205,7 @@ class VehicleAgent:
                      used=getattr(report, "used", None), gated=getattr(report, "gated", None),
                      nobs=len(self.obstacles))
 
-        xn = rk4_step(lambda x, u: derivative(x, u, self.plant), self.x, self.u_act, self.T,
-                      substeps=self.plant_substeps)
+        xn = rk4_step(self.plant.rhs, self.x, self.u_act, self.T, substeps=self.plant_substeps)
         self.x = self.proc.apply(xn)
         self.ukf.predict(self.u_act)
         self.k_sample += 1

@@ -27,6 +27,8 @@ from typing import Iterable, Sequence
 import numpy as np
 
 from config.fields import param
+from vehicle import kernels
+from vehicle.kernels import noise as knoise
 from vehicle.state import N_STATES, STATE_NAMES
 
 MODE_NAMES = ("nominal", "+reliable", "-reliable", "+unreliable", "-unreliable", "fault")
@@ -222,12 +224,12 @@ class GaussMarkovBank:
         self._rng = rng
         self._mu = np.asarray(params.mu, dtype=float)              # (12, 5)
         self._sigma = np.asarray(params.sigma, dtype=float)
-        self._bound = params.step_bound(self.T)
+        self._bound = np.ascontiguousarray(params.step_bound(self.T), dtype=float)
         self._cumT = np.cumsum(np.asarray(params.transition), axis=2)
         self._cumT[..., -1] = 1.0
         self._S_y = np.asarray(params.S_y, dtype=float)
         self._gen = self._mu.copy()                                  # generator outputs y(k-1), start at mu
-        self._chain = np.full(N_STATES, int(params.initial_mode), dtype=int)
+        self._chain = np.full(N_STATES, int(params.initial_mode), dtype=np.int64)
         self._forced: list[tuple[np.ndarray, float, float]] = []
         self._k = 0
         self.t = 0.0                                                 # time of the last sample
@@ -276,6 +278,13 @@ class GaussMarkovBank:
         t = self._k * self.T if t is None else float(t)
         u = self._rng.random(N_STATES)
         z = self._rng.standard_normal((N_STATES, N_GEN))
+        if kernels.compiled():                                      # same draws, compiled arithmetic
+            noise, self.modes = knoise.bank_step(self._gen, self._chain, self._cumT, self._mu, self._sigma,
+                                                 self._bound, self._S_y, u, z, self.forced_mask(t),
+                                                 self._k > 0)
+            self.t = t
+            self._k += 1
+            return noise
         if self._k > 0:                                             # once per sample time T
             self._chain = _switch(self._chain, self._cumT, u)
         proposal = self._mu + self._sigma * z                        # eq. 63

@@ -24,6 +24,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from config.fields import param
+from vehicle import kernels
+from vehicle.kernels import noise as knoise
 from vehicle.estimation.psd import nearest_psd, nearest_psd_keep_diagonal, symmetrize
 from vehicle.noise.measurement import rate_limit
 
@@ -99,8 +101,8 @@ class ProcessNoise:
         self._rng = rng
         self.covariance = params.repaired_covariance()
         lam, V = np.linalg.eigh(self.covariance)
-        self._L = V * np.sqrt(np.maximum(lam, 0.0))            # L L^T = covariance
-        self._bound = np.asarray(params.rate_limits) * self.T   # eq. 80, per-second reading
+        self._L = np.ascontiguousarray(V * np.sqrt(np.maximum(lam, 0.0)))   # L L^T = covariance
+        self._bound = np.asarray(params.rate_limits, dtype=float) * self.T  # eq. 80, per-second reading
         self.w = np.zeros(N_VEL)
 
     def sample(self) -> np.ndarray:
@@ -125,6 +127,11 @@ class ProcessNoise:
 
     def apply(self, x: np.ndarray) -> np.ndarray:
         """Draw the next disturbance and inject it into ``x`` (after a plant step), speed-scaled."""
+        if kernels.compiled() and np.shape(x) == (12,):              # same draw, compiled arithmetic
+            p = self.params
+            zn = self._rng.standard_normal(N_VEL)
+            return knoise.process_step(np.asarray(x, dtype=np.float64), self.w, self._L, zn, self._bound,
+                                       float(p.scale), float(p.speed_ref_mps), float(p.rest_fraction), self.T)
         return inject(x, self.sample() * self.speed_factor(x), self.T)
 
 
