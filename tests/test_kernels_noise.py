@@ -68,3 +68,13 @@ def test_process_noise_kernel_equals_reference(speed_ref):
     assert np.max(np.abs(a[0] - b[0]) / scale) <= 1e-12
     assert np.max(np.abs(a[1] - b[1])) <= 1e-12 * np.max(np.abs(b[1]))
     assert np.any(a[0][:, :6] != 0)
+
+
+def test_measure_kernel_equals_reference_bit_for_bit():
+    from vehicle.sensors import measure
+    g = rng(3, "kn-measure")
+    for _ in range(200):
+        x = g.normal(0, 3, 12)
+        n = g.normal(0, 1, 12) * g.choice([1.0, 50.0])
+        n[g.random(12) < 0.2] = np.nan
+        np.testing.assert_array_equal(measure(x, n), _run("numpy", lambda: measure(x, n)))

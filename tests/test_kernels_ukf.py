@@ -199,3 +199,20 @@ def test_repairs_run_on_the_compiled_path_too():
     assert a.repairs == b.repairs >= 1
     assert_close(a.P, b.P)
     np.linalg.cholesky(a.P)
+
+
+def test_merwe_points_equal_filterpy_without_importing_it():
+    import subprocess
+    import sys
+
+    from filterpy.kalman import MerweScaledSigmaPoints
+    g = rng(7, "kukf-filterpy")
+    ours = BatchedMerweSigmaPoints(12, alpha=0.7, beta=2.0, kappa=0.0, subtract=ANG.residual)
+    theirs = MerweScaledSigmaPoints(12, alpha=0.7, beta=2.0, kappa=0.0, subtract=ANG.residual)
+    np.testing.assert_array_equal(ours.Wm, theirs.Wm)
+    np.testing.assert_array_equal(ours.Wc, theirs.Wc)
+    x, P = random_state(g), random_cov(g)
+    np.testing.assert_array_equal(ours.sigma_points(x, P), theirs.sigma_points(x, P))
+    code = "import sys, vehicle.agent; print('filterpy' in sys.modules)"   # a vehicle's start-up
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"

@@ -4,13 +4,16 @@
 and ``unscented_transform(mean_fn=..., residual_fn=...)`` expect; :func:`unscented_transform` is the
 same math as ``filterpy.kalman.unscented_transform`` with the residuals taken for all sigma points at
 once (filterpy loops over them in Python when a residual function is given).
+:class:`BatchedMerweSigmaPoints` is filterpy's ``MerweScaledSigmaPoints`` (same weights, same square
+root, same points) written out here, so a vehicle process need not import filterpy (whose import
+pulls in scipy.stats: about 1.8 s of the 2.8 s import of a vehicle process); ``tests/`` check it
+against filterpy.
 """
 from __future__ import annotations
 
 from typing import Callable, Sequence
 
 import numpy as np
-from filterpy.kalman import MerweScaledSigmaPoints
 
 
 def wrap_angle(a: np.ndarray) -> np.ndarray:
@@ -62,9 +65,24 @@ def cross_covariance(dx: np.ndarray, dz: np.ndarray, Wc: np.ndarray) -> np.ndarr
     return (dx.T * Wc) @ dz
 
 
-class BatchedMerweSigmaPoints(MerweScaledSigmaPoints):
+class BatchedMerweSigmaPoints:
     """filterpy's van der Merwe scaled sigma points (same weights, same square root, same order),
     with the 2n points formed in one vectorized ``subtract`` call instead of a Python loop."""
+
+    def __init__(self, n: int, alpha: float, beta: float, kappa: float, sqrt_method: Callable | None = None,
+                 subtract: Callable | None = None) -> None:
+        self.n, self.alpha, self.beta, self.kappa = int(n), alpha, beta, kappa
+        self.sqrt = _upper_cholesky if sqrt_method is None else sqrt_method
+        self.subtract = np.subtract if subtract is None else subtract
+        lambda_ = alpha ** 2 * (n + kappa) - n                      # filterpy's _compute_weights
+        c = .5 / (n + lambda_)
+        self.Wc = np.full(2 * n + 1, c)
+        self.Wm = np.full(2 * n + 1, c)
+        self.Wc[0] = lambda_ / (n + lambda_) + (1 - alpha ** 2 + beta)
+        self.Wm[0] = lambda_ / (n + lambda_)
+
+    def num_sigmas(self) -> int:
+        return 2 * self.n + 1
 
     def sigma_points(self, x, P):
         n = self.n
@@ -76,3 +94,9 @@ class BatchedMerweSigmaPoints(MerweScaledSigmaPoints):
         sigmas[1:n + 1] = self.subtract(x[None, :], -U)
         sigmas[n + 1:] = self.subtract(x[None, :], U)
         return sigmas
+
+
+def _upper_cholesky(A: np.ndarray) -> np.ndarray:
+    """``scipy.linalg.cholesky(A)`` (upper factor, filterpy's default square root), imported lazily."""
+    from scipy.linalg import cholesky
+    return cholesky(A)

@@ -76,4 +76,13 @@ def process_step(x, w, L, zn, bound, scale, speed_ref, rest_fraction, T):
     return out
 
 
-__all__ = ["bank_step", "process_step"]
+@njit(cache=True, nogil=True)
+def measure(x, noise):
+    """``x + noise`` (12,), angles (9-11) wrapped to (-pi, pi] as ``wrap_angle``; NaN passes through."""
+    y = x + noise
+    for j in range(9, 12):
+        y[j] = math.pi - (math.pi - y[j]) % (2.0 * math.pi)
+    return y
+
+
+__all__ = ["bank_step", "process_step", "measure"]
