@@ -12,6 +12,8 @@ import math
 import numpy as np
 from numba import njit
 
+from vehicle.kernels.ukf import wrap
+
 FAULT = 5
 N_GEN = 5
 
@@ -81,7 +83,7 @@ def measure(x, noise):
     """``x + noise`` (12,), angles (9-11) wrapped to (-pi, pi] as ``wrap_angle``; NaN passes through."""
     y = x + noise
     for j in range(9, 12):
-        y[j] = math.pi - (math.pi - y[j]) % (2.0 * math.pi)
+        y[j] = wrap(y[j])
     return y
 
 

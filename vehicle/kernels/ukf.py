@@ -35,9 +35,13 @@ OK, SIGMA_FAILED, NOT_FINITE, SINGULAR = 0, 1, 2, 3
 
 @njit(cache=True, nogil=True, inline="always")
 def wrap(a):
-    """``pi - mod(pi - a, 2 pi)`` (the reference ``wrap_angle``): numba's float ``%`` is CPython's
-    (``fmod``, then shifted into the divisor's sign), the same algorithm as numpy's ``mod``."""
-    return math.pi - (math.pi - a) % _TWO_PI
+    """``pi - mod(pi - a, 2 pi)`` (the reference ``wrap_angle``, bit for bit): numba's float ``%`` is
+    CPython's (``fmod``, then shifted into the divisor's sign), the same algorithm as numpy's ``mod``;
+    for ``0 <= pi - a < 2 pi`` that ``mod`` is ``pi - a`` exactly, so the slow ``fmod`` is skipped."""
+    t = math.pi - a
+    if not (t >= 0.0 and t < _TWO_PI):
+        t = t % _TWO_PI
+    return math.pi - t
 
 
 @njit(cache=True, nogil=True)
