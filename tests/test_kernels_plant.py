@@ -115,3 +115,12 @@ def test_environment_variable_selects_the_backend():
     env["AUVFLEET_KERNELS"] = "cuda"
     bad = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
     assert bad.returncode != 0 and "AUVFLEET_KERNELS must be one of" in bad.stderr
+
+
+def test_column_batch_rk4_is_the_row_kernel_bit_for_bit():
+    x, u = random_states(rng(5, "kplant-cols"), 40)
+    x[:, 10] = np.clip(x[:, 10], -1.2, 1.2)
+    for params in PARAMS:
+        for substeps in (1, 2):
+            rows = kplant.rk4_batch(x, u[:1], 0.2, substeps, params.packed)
+            np.testing.assert_array_equal(kplant.rk4_cols(x, u[0], 0.2, substeps, params.packed), rows)

@@ -19,7 +19,7 @@ def rk4_step(f: Derivative, x, u, dt: float, substeps: int = 1) -> np.ndarray:
 
     If ``f`` is the plant's right-hand side (``AUVParams.rhs``, anything with ``plant_params``) and
     the compiled backend is active (``vehicle.kernels``), the whole step is one compiled call
-    (``vehicle.kernels.plant.rk4`` / ``rk4_batch``); :func:`rk4_step_reference` is the numpy oracle.
+    (``vehicle.kernels.plant.rk4`` / ``rk4_cols`` / ``rk4_batch``); :func:`rk4_step_reference` is the numpy oracle.
     """
     if substeps < 1:
         raise ValueError(f"substeps must be >= 1, got {substeps}")
@@ -32,7 +32,10 @@ def rk4_step(f: Derivative, x, u, dt: float, substeps: int = 1) -> np.ndarray:
         X2 = np.ascontiguousarray(x.reshape(-1, 12))
         if X2.shape[0] == 1 and U.shape[0] > 1:
             X2 = np.ascontiguousarray(np.broadcast_to(X2, (U.shape[0], 12)))
-        out = kplant.rk4_batch(X2, U, float(dt), int(substeps), plant.packed)
+        if U.shape[0] == 1:                                          # one input held: SIMD over rows
+            out = kplant.rk4_cols(X2, U[0], float(dt), int(substeps), plant.packed)
+        else:
+            out = kplant.rk4_batch(X2, U, float(dt), int(substeps), plant.packed)
         return out.reshape(x.shape) if x.ndim == 2 or U.shape[0] == 1 else out
     return rk4_step_reference(f, x, u, dt, substeps)
 

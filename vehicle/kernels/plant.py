@@ -236,6 +236,174 @@ def rk4_batch(X, U, dt, substeps, pk):
     return out
 
 
+# -- a batch held in columns (12, N): the per-point arithmetic of ``_deriv``, vectorized across points
+@njit(cache=True, nogil=True)
+def _deriv_cols(S, u, pk, out, e, F, w4, trig):
+    """``out[:, p] = xdot(S[:, p], u)`` for every column ``p`` of ``S`` (12, N), one input ``u`` (5,).
+
+    Every point sees exactly the operations of :func:`_deriv` in the same order (so the results are
+    the same bits); the loops over points are innermost, which lets LLVM use SIMD across them.
+    Scratch: ``e`` (12, N), ``F`` (6, N), ``w4`` (4, N), ``trig`` (6, N)."""
+    N = S.shape[1]
+    ds = u[1]
+    n = u[2]
+    sgn = 1.0 if n > 0.0 else (-1.0 if n < 0.0 else (0.0 if n == 0.0 else n))
+    eps_a = pk[_EPS_A]
+    eps_d = pk[_EPS_INV_D]
+    for i in range(6):
+        for p in range(N):
+            e[i, p] = S[i, p]
+    for p in range(N):
+        uu = S[0, p]
+        e[6, p] = uu * u[0]
+        e[7, p] = uu * u[1]
+        e[8, p] = uu * u[3]
+        e[9, p] = uu * u[4]
+        eps_u = sgn * (math.sqrt(eps_a * n * n + uu * uu) - abs(uu)) * eps_d - uu
+        e[10, p] = eps_u
+        e[11, p] = eps_u * ds
+    o = int(pk[_OFF_TERMS])
+    pki = pk.view(np.int64)
+    for row in range(6):
+        for p in range(N):
+            F[row, p] = 0.0
+        for t in range(int(pk[_ROWS + row]), int(pk[_ROWS + row + 1])):
+            b = o + 3 * t
+            i = pki[b]
+            j = pki[b + 1]
+            c = pk[b + 2]
+            for p in range(N):
+                F[row, p] += (e[i, p] * e[j, p]) * c
+    prop = pk[_PROP]
+    k2nn = pk[_K2] * n * abs(n)
+    for p in range(N):
+        uu = S[0, p]
+        F[0, p] += prop * (k2nn - uu * abs(uu))
+    K = int(pk[_K])
+    oxk = int(pk[_OFF_XK])
+    owk = int(pk[_OFF_WK])
+    cdy = pk[_CDY]
+    cdz = pk[_CDZ]
+    for p in range(N):
+        for r in range(4):
+            w4[r, p] = 0.0
+    for k in range(K):
+        xk = pk[oxk + k]
+        wk = pk[owk + k]
+        nxk = -xk
+        nwk = -wk
+        wkxk = wk * xk
+        nwkxk = -wk * xk
+        for p in range(N):
+            vl = S[1, p] + xk * S[5, p]
+            wl = S[2, p] + nxk * S[4, p]
+            vl2 = vl * vl
+            wl2 = wl * wl
+            D = (vl2 * cdy + wl2 * cdz) / (math.sqrt(vl2 + wl2) + 1e-12)
+            a = vl * D
+            c = wl * D
+            w4[0, p] += a * nwk
+            w4[1, p] += c * nwk
+            w4[2, p] += c * wkxk
+            w4[3, p] += a * nwkxk
+    for p in range(N):
+        F[1, p] += w4[0, p]
+        F[2, p] += w4[1, p]
+        F[4, p] += w4[2, p]
+        F[5, p] += w4[3, p]
+    for p in range(N):
+        trig[0, p] = math.sin(S[9, p])
+        trig[1, p] = math.sin(S[10, p])
+        trig[2, p] = math.sin(S[11, p])
+        trig[3, p] = math.cos(S[9, p])
+        trig[4, p] = math.cos(S[10, p])
+        trig[5, p] = math.cos(S[11, p])
+    for j in range(6):
+        G0 = pk[_G + j]
+        G1 = pk[_G + 6 + j]
+        G2 = pk[_G + 12 + j]
+        for p in range(N):
+            sth = trig[1, p]
+            cth = trig[4, p]
+            F[j, p] += sth * G0 + (cth * trig[0, p]) * G1 + (cth * trig[3, p]) * G2
+    for i in range(6):
+        for p in range(N):
+            out[i, p] = 0.0
+        for j in range(6):
+            m = pk[_MINV + 6 * i + j]
+            for p in range(N):
+                out[i, p] += F[j, p] * m
+    cmin = pk[_CMIN]
+    for p in range(N):
+        uu = S[0, p]
+        vv = S[1, p]
+        ww = S[2, p]
+        sphi = trig[0, p]
+        sth = trig[1, p]
+        spsi = trig[2, p]
+        cphi = trig[3, p]
+        cth = trig[4, p]
+        cpsi = trig[5, p]
+        a1 = vv * cphi - ww * sphi
+        a2 = vv * sphi + ww * cphi
+        b0 = uu * cth + a2 * sth
+        out[6, p] = b0 * cpsi - a1 * spsi
+        out[7, p] = b0 * spsi + a1 * cpsi
+        out[8, p] = a2 * cth - uu * sth
+        q = S[4, p]
+        r = S[5, p]
+        t1 = q * sphi + r * cphi
+        cth_g = max(cth, cmin) if cth >= 0.0 else min(cth, -cmin)
+        out[9, p] = S[3, p] + t1 * (sth / cth_g)
+        out[10, p] = q * cphi - r * sphi
+        out[11, p] = t1 / cth_g
+
+
+@njit(cache=True, nogil=True)
+def rk4_cols(X, u, dt, substeps, pk):
+    """:func:`rk4_batch` for one held input ``u`` (5,), the batch worked in columns (SIMD across the
+    points); the same bits as :func:`rk4_batch`. ``X`` (N, 12) -> (N, 12)."""
+    N = X.shape[0]
+    S = np.empty((12, N))
+    for p in range(N):
+        for i in range(12):
+            S[i, p] = X[p, i]
+    k1 = np.empty((12, N))
+    k2 = np.empty((12, N))
+    k3 = np.empty((12, N))
+    k4 = np.empty((12, N))
+    tmp = np.empty((12, N))
+    e = np.empty((12, N))
+    F = np.empty((6, N))
+    w4 = np.empty((4, N))
+    trig = np.empty((6, N))
+    h = dt / substeps
+    h2 = 0.5 * h
+    h6 = h / 6.0
+    for _ in range(substeps):
+        _deriv_cols(S, u, pk, k1, e, F, w4, trig)
+        for i in range(12):
+            for p in range(N):
+                tmp[i, p] = S[i, p] + h2 * k1[i, p]
+        _deriv_cols(tmp, u, pk, k2, e, F, w4, trig)
+        for i in range(12):
+            for p in range(N):
+                tmp[i, p] = S[i, p] + h2 * k2[i, p]
+        _deriv_cols(tmp, u, pk, k3, e, F, w4, trig)
+        for i in range(12):
+            for p in range(N):
+                tmp[i, p] = S[i, p] + h * k3[i, p]
+        _deriv_cols(tmp, u, pk, k4, e, F, w4, trig)
+        for i in range(12):
+            for p in range(N):
+                S[i, p] = S[i, p] + h6 * ((k1[i, p] + 2.0 * (k2[i, p] + k3[i, p])) + k4[i, p])
+    out = np.empty((N, 12))
+    for p in range(N):
+        for i in range(12):
+            out[p, i] = S[i, p]
+    return out
+
+
 def as_inputs(u) -> np.ndarray:
     """Actuators ``(3,)|(5,)|(N,3)|(N,5)`` as a C-contiguous float64 ``(M, 5)`` array (bow planes 0)."""
     u = np.asarray(u, dtype=np.float64)
@@ -249,4 +417,4 @@ def as_inputs(u) -> np.ndarray:
     return out
 
 
-__all__ = ["pack", "deriv_into", "derivative_batch", "rk4", "rk4_batch", "as_inputs"]
+__all__ = ["pack", "deriv_into", "derivative_batch", "rk4", "rk4_batch", "rk4_cols", "as_inputs"]

@@ -24,7 +24,7 @@ import math
 import numpy as np
 from numba import njit
 
-from vehicle.kernels.plant import _rk4_row
+from vehicle.kernels.plant import rk4_cols
 
 N = 12                 # states
 A0 = 9                 # first angle state (phi, theta, psi = 9, 10, 11)
@@ -174,11 +174,7 @@ def predict(x, P, u, Wm, Wc, Q, c, dt, substeps, pk):
     if not ok:
         return SIGMA_FAILED, X, xm, Pm, False
     m = X.shape[0]
-    Xf = np.empty((m, n))
-    w = np.empty((5, n))
-    h = dt / substeps
-    for i in range(m):                                              # 2.2.1, every point
-        _rk4_row(X[i], u, h, substeps, pk, Xf[i], w[0], w[1], w[2], w[3], w[4])
+    Xf = rk4_cols(X, u, dt, substeps, pk)                           # 2.2.1, every point
     if not _all_finite(Xf):
         return NOT_FINITE, Xf, xm, Pm, False
     for i in range(m):
