@@ -7,6 +7,9 @@ same sub-steps; the stock filter's ``fx`` is one ``rk4_step`` on a single (12,) 
 ``derivative`` 25 x 4 x substeps times per step where the SP-UKF calls it 4 x substeps times on a
 (25, 12) batch. Measurements are finite (the stock filter has no NaN handling).
 
+The SP-UKF is timed on both backends (``vehicle.kernels``: the numpy reference and the compiled
+kernels); the stock filter runs the compiled ``derivative`` one row at a time.
+
 Run: ``python bench/bench_ukf.py``. Prints a Markdown table; best of several repeats.
 """
 from __future__ import annotations
@@ -18,6 +21,7 @@ import numpy as np
 from filterpy.kalman import MerweScaledSigmaPoints, UnscentedKalmanFilter
 
 from config.seeding import rng
+from vehicle import kernels
 from vehicle.dynamics import AUVParams, derivative
 from vehicle.estimation import SPUKF, UKFParams
 from vehicle.estimation.sigma import AngleAware
@@ -65,13 +69,21 @@ def bench(steps: int = 100, repeat: int = 5) -> list[tuple[str, float]]:
             ukf.predict(u)
             ukf.update(y)
 
+    def run_spukf_numpy() -> None:
+        prev = kernels.set_backend("numpy")
+        try:
+            run_spukf()
+        finally:
+            kernels.set_backend(prev)
+
     def run_stock() -> None:
         ukf = _stock(params, plant, x0)
         for u, y in zip(us, ys):
             ukf.predict(u=u)
             ukf.update(y)
 
-    for name, fn in (("SPUKF, batched (25, 12) propagation", run_spukf),
+    for name, fn in (("SPUKF, compiled kernels (vehicle.kernels.ukf)", run_spukf),
+                     ("SPUKF, numpy reference, batched (25, 12) propagation", run_spukf_numpy),
                      ("filterpy UnscentedKalmanFilter, one point at a time", run_stock)):
         fn()                                             # warm-up
         best = np.inf
@@ -90,7 +102,7 @@ def main() -> int:
     print("|---|---|---|")
     for name, ms in rows:
         print(f"| {name} | {ms:.3f} | {ms / ref:.1f}x |")
-    print(f"\nspeed-up of the batched filter: {rows[1][1] / ref:.1f}x")
+    print(f"\nspeed-up of the compiled filter over the numpy reference: {rows[1][1] / ref:.1f}x")
     return 0
 
 
