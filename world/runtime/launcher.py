@@ -2,9 +2,12 @@
 
 The launcher writes the run folder (resolved scenario, seed, versions, run id), creates the run's
 secret (handed to the children in their environment, never on a command line, never logged), starts
-the world process and one process per vehicle with ``subprocess`` (never ``fork``), relays progress,
-and shuts everything down cleanly on Ctrl-C, SIGTERM or any failure. :class:`Supervisor` is the one
-place that starts, watches and stops processes.
+the world process with ``subprocess`` and one process per vehicle, relays progress, and shuts
+everything down cleanly on Ctrl-C, SIGTERM or any failure. :class:`Supervisor` is the one place that
+starts, watches and stops processes. Vehicles are forked from a warm fork server
+(``world/runtime/forkserver.py``: imports and compiled kernels loaded once, no zenoh session and no
+thread at fork time), or, with ``AUVFLEET_SPAWN=exec`` or if the server cannot start, each started
+with ``subprocess``; either way a vehicle is ``python -m vehicle`` in its own session.
 """
 from __future__ import annotations
 
@@ -24,6 +27,8 @@ from pathlib import Path
 from comms.auth import ENV_NAME, new_secret, secret_to_env
 from comms.runfolder import RunFolder
 from comms.zenoh_config import endpoint_for_run
+from world.runtime.forkserver import ForkedProc, ForkServer
+from world.runtime.forkserver import enabled as forkserver_enabled
 from world.runtime.outcome import death_lines, outcome
 
 SECRET_ENV = ENV_NAME
@@ -49,7 +54,7 @@ def versions() -> dict:
 @dataclass
 class Child:
     name: str
-    proc: subprocess.Popen
+    proc: subprocess.Popen | ForkedProc
     started: float
     returncode: int | None = None
     ended: float | None = None
@@ -63,6 +68,20 @@ class Supervisor:
     env: dict
     children: dict[str, Child] = field(default_factory=dict)
     events: "queue.Queue[dict]" = field(default_factory=queue.Queue)
+    forkserver: ForkServer | None = None       # warm vehicle fork server (world/runtime/forkserver.py)
+
+    def start_vehicle(self, name: str, args: list[str]) -> Child:
+        """``python -m vehicle args``: forked from the warm fork server when there is one (same
+        run-folder files, own session), else started as its own interpreter."""
+        if self.forkserver is not None:
+            folder = RunFolder(self.run_dir)
+            folder.make()
+            proc = self.forkserver.spawn(name, args, str(folder.stdout(name)), str(folder.stderr(name)))
+            if proc is not None:
+                child = Child(name, proc, time.time())
+                self.children[name] = child
+                return child
+        return self.start(name, [sys.executable, "-m", "vehicle", *args])
 
     def start(self, name: str, argv: list[str], *, read_events: bool = False) -> Child:
         folder = RunFolder(self.run_dir)
@@ -222,6 +241,9 @@ def launch(scenario, run_dir: Path, *, quiet: bool = False, inherit_signals: boo
     world_end: dict | None = None
     started = False
     try:
+        if forkserver_enabled(env):
+            RunFolder(run_dir).make()
+            sup.forkserver = ForkServer.start(resolved, env, open(RunFolder(run_dir).stderr("forkserver"), "ab"))
         world = sup.start("world", [sys.executable, "-m", "world", *common, "--endpoint", endpoint,
                                     "--join-timeout", str(join_timeout_s)], read_events=True)
         # wait for the router to listen before starting its clients
@@ -238,9 +260,10 @@ def launch(scenario, run_dir: Path, *, quiet: bool = False, inherit_signals: boo
         if not listening:
             raise RuntimeError("the world process did not start listening "
                                f"(see {run_dir / 'logs' / 'world.err'})")
+        if sup.forkserver is not None and not sup.forkserver.wait_ready(60.0):
+            sup.forkserver = None                   # warm-up failed: start the vehicles one by one
         for v in scenario.vehicles:
-            sup.start(f"vehicle-{v.id}", [sys.executable, "-m", "vehicle", *common, "--id", str(v.id),
-                                          "--endpoint", endpoint])
+            sup.start_vehicle(f"vehicle-{v.id}", [*common, "--id", str(v.id), "--endpoint", endpoint])
         while True:
             if interrupted:
                 status["status"] = f"interrupted ({interrupted[0]})"
@@ -288,6 +311,8 @@ def launch(scenario, run_dir: Path, *, quiet: bool = False, inherit_signals: boo
         if progress:
             progress.done()
         sup.stop_all()
+        if sup.forkserver is not None:
+            sup.forkserver.close()
         for s, h in old_handlers.items():
             signal.signal(s, h)
     folder = RunFolder(run_dir)
