@@ -206,7 +206,7 @@ def null_vehicle(argv: list[str]) -> int:
         i = argv.index("--profile-out")
         prof_out = argv[i + 1]
         del argv[i:i + 2]
-    import vehicle.node as node
+    from vehicle import node
     node.VehicleAgent = NullAgent
     from vehicle.__main__ import main
     if prof_out is None:

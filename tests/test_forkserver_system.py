@@ -9,9 +9,9 @@ import os
 import signal
 
 import pytest
+from fleet_util import max_difference, trajectories
 
 from comms.auth import ENV_NAME, new_secret, secret_to_env
-from fleet_util import max_difference, trajectories
 from world.runtime.forkserver import ForkedProc, ForkServer
 from world.runtime.launcher import launch
 

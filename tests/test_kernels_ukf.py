@@ -12,7 +12,12 @@ from config.seeding import rng
 from vehicle import kernels
 from vehicle.dynamics import AUVParams, derivative_reference
 from vehicle.estimation import SPUKF, UKFParams
-from vehicle.estimation.sigma import AngleAware, BatchedMerweSigmaPoints, unscented_transform, wrap_angle
+from vehicle.estimation.sigma import (
+    AngleAware,
+    BatchedMerweSigmaPoints,
+    unscented_transform,
+    wrap_angle,
+)
 from vehicle.integrator import rk4_step_reference
 from vehicle.kernels import plant as kplant
 from vehicle.kernels import ukf as kukf

@@ -87,4 +87,4 @@ def measure(x, noise):
     return y
 
 
-__all__ = ["bank_step", "process_step", "measure"]
+__all__ = ["bank_step", "measure", "process_step"]

@@ -417,4 +417,4 @@ def as_inputs(u) -> np.ndarray:
     return out
 
 
-__all__ = ["pack", "deriv_into", "derivative_batch", "rk4", "rk4_batch", "rk4_cols", "as_inputs"]
+__all__ = ["as_inputs", "deriv_into", "derivative_batch", "pack", "rk4", "rk4_batch", "rk4_cols"]

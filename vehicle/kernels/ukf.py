@@ -188,7 +188,7 @@ def predict(x, P, u, Wm, Wc, Q, c, dt, substeps, pk):
             Pm[i, j] += Q[i, j]
     if not (_all_finite(xm) and _all_finite(Pm)):
         return NOT_FINITE, Xf, xm, Pm, False
-    S, finite, pd = symmetrize_check(Pm)
+    S, _finite, pd = symmetrize_check(Pm)
     return OK, Xf, xm, S, pd
 
 
@@ -313,9 +313,20 @@ def update(x, P, y, R, Wm, Wc, c, gate2, consecutive, release):
             Pn[i, j] = P[i, j] - s
     if not (_all_finite(xn) and _all_finite(Pn)):
         return NOT_FINITE, x, P, False, used, ~finite, gated, nu, S_diag
-    Ps, fin, pd = symmetrize_check(Pn)
+    Ps, _fin, pd = symmetrize_check(Pn)
     return OK, xn, Ps, pd, used, ~finite, gated, nu, S_diag
 
 
-__all__ = ["wrap", "cholesky_lower", "symmetrize_check", "sigma_points", "predict", "update", "lu_solve",
-           "OK", "SIGMA_FAILED", "NOT_FINITE", "SINGULAR"]
+__all__ = [
+    "NOT_FINITE",
+    "OK",
+    "SIGMA_FAILED",
+    "SINGULAR",
+    "cholesky_lower",
+    "lu_solve",
+    "predict",
+    "sigma_points",
+    "symmetrize_check",
+    "update",
+    "wrap",
+]

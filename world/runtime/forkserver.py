@@ -47,7 +47,7 @@ def enabled(env=os.environ) -> bool:
 class ForkedProc:
     """The ``subprocess.Popen`` surface the Supervisor uses, for a child of the fork server."""
 
-    def __init__(self, server: "ForkServer", pid: int) -> None:
+    def __init__(self, server: ForkServer, pid: int) -> None:
         self._server = server
         self.pid = pid
         self.returncode: int | None = None
@@ -96,7 +96,7 @@ class ForkServer:
         threading.Thread(target=self._read, daemon=True).start()
 
     @classmethod
-    def start(cls, scenario_path, env: dict, stderr) -> "ForkServer":
+    def start(cls, scenario_path, env: dict, stderr) -> ForkServer:
         env = dict(env)
         env["OPENBLAS_NUM_THREADS"] = "1"          # no BLAS thread pool in the server (fork safety)
         proc = subprocess.Popen([sys.executable, "-m", "world.runtime.forkserver", str(scenario_path)],
@@ -183,7 +183,7 @@ def _threads() -> int:
 def _warm(scenario_path: str) -> None:
     """Import the vehicle process's code and run one tick of a throw-away agent: every compiled
     kernel it uses is loaded (from the numba cache, or compiled) before the first fork."""
-    import vehicle.__main__  # noqa: F401  (what a child runs)
+    import vehicle.__main__
     import vehicle.node  # noqa: F401
     from config.scenario import load_scenario
     from vehicle.agent import VehicleAgent
@@ -212,7 +212,7 @@ def _child(req: dict) -> None:
         code = main(list(req["argv"]))
     except SystemExit as exc:
         code = exc.code if isinstance(exc.code, int) else 1
-    except BaseException:
+    except BaseException:  # noqa: BLE001 - a child must never return into the server loop
         traceback.print_exc()
         code = 1
     finally:
@@ -228,7 +228,7 @@ def serve(scenario_path: str) -> int:
     t0 = time.monotonic()
     try:
         _warm(scenario_path)
-    except Exception as exc:                        # the launcher falls back to exec'd vehicles
+    except Exception as exc:  # noqa: BLE001 - the launcher falls back to exec'd vehicles
         print(f"fork server: warm-up failed: {type(exc).__name__}: {exc}", file=sys.stderr)
         return 1
     _emit(event="ready", warm_s=round(time.monotonic() - t0, 3), threads=_threads())
