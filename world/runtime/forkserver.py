@@ -5,7 +5,8 @@ loading the compiled kernels from the numba cache (~0.3 s); sixteen of them on t
 before the first tick. The fork server pays that once: it is started by the launcher (a plain
 ``subprocess``, like every other child), imports ``vehicle.node``, runs one tick of a throw-away
 agent of the run's scenario (every kernel is then loaded), and then forks one child per vehicle on
-request. A child is exactly ``python -m vehicle <args>`` from that point on: its own session
+request (the parsed scenario of the run's file is inherited too, not parsed again). A child is
+exactly ``python -m vehicle <args>`` from that point on: its own session
 (``setsid``), stdin from /dev/null, stdout/stderr to the run folder's files, its own zenoh session,
 its own agent built from the scenario and seed; a forked vehicle computes what an exec'd one does.
 
@@ -183,11 +184,25 @@ def _threads() -> int:
 def _warm(scenario_path: str) -> None:
     """Import the vehicle process's code and run one tick of a throw-away agent: every compiled
     kernel it uses is loaded (from the numba cache, or compiled) before the first fork."""
+    import comms.process_args as pa
     import vehicle.__main__
     import vehicle.node  # noqa: F401
-    from config.scenario import load_scenario
     from vehicle.agent import VehicleAgent
-    sc = load_scenario(scenario_path)
+    # a child loads the run's scenario like any vehicle process (``process_args.resolve``); the
+    # parsed, validated scenario of the same unchanged file is kept here and inherited instead of
+    # parsed again in every child
+    real = pa.load_scenario
+    cache: dict = {}
+
+    def load_once(path, seed=None, **kw):
+        st = os.stat(path)
+        key = (os.path.realpath(path), st.st_mtime_ns, st.st_size, seed, tuple(sorted(kw.items())))
+        if key not in cache:
+            cache[key] = real(path, seed=seed, **kw)
+        return cache[key]
+
+    pa.load_scenario = load_once
+    sc = load_once(scenario_path)
     agent = VehicleAgent(sc, sc.ids[0])
     agent.start_tick(list(sc.obstacles), sc.ids)
     agent.advance()
