@@ -14,6 +14,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from config.fields import param
+from vehicle import kernels
+from vehicle.kernels import peers as kpeers
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -67,12 +69,27 @@ def predict(belief: PeerBelief, t: float, params: PeerParams) -> PeerBelief:
         return belief
     # stop extrapolating the velocity long after the source estimate: position is then held
     moving = max(0.0, min(t, belief.t_source + params.max_prediction_s) - belief.t)
-    F, _ = _cv_matrices(moving, 0.0)
-    _, Q = _cv_matrices(dt, params.accel_noise)
-    state = F @ belief.state
-    cov = F @ belief.cov @ F.T + Q
-    cov = 0.5 * (cov + cov.T)
+    state, cov = cv_predict(belief.state, belief.cov, moving, dt, params.accel_noise)
     return dataclasses.replace(belief, t=t, state=state, cov=cov)
+
+
+def cv_predict(state: np.ndarray, cov: np.ndarray, moving: float, dt: float, q: float):
+    """``(F state, sym(F cov F^T + Q))`` of the cv model: the compiled kernel
+    (``vehicle.kernels.peers``) unless the numpy backend is selected."""
+    if kernels.compiled():
+        return kpeers.cv_predict(np.asarray(state, dtype=np.float64), np.asarray(cov, dtype=np.float64),
+                                 float(moving), float(dt), float(q))
+    return _cv_predict_reference(state, cov, moving, dt, q)
+
+
+def _cv_predict_reference(state, cov, moving: float, dt: float, q: float):
+    """The numpy oracle of :func:`cv_predict`."""
+    F, _ = _cv_matrices(moving, 0.0)
+    _, Q = _cv_matrices(dt, q)
+    state = F @ state
+    cov = F @ cov @ F.T + Q
+    cov = 0.5 * (cov + cov.T)
+    return state, cov
 
 
 class PeerTable:
