@@ -42,8 +42,8 @@ def family(key: str) -> str | None:
 class Inbox:
     def __init__(self, secret: bytes | None) -> None:
         self.secret = secret
-        self.accepted = Counter()
-        self.dropped = Counter()        # reason -> count
+        self.accepted: Counter[str] = Counter()
+        self.dropped: Counter[str] = Counter()        # reason -> count
 
     def accept(self, key: str, payload: bytes):
         fam = family(key)

@@ -81,7 +81,7 @@ class LogWriter:
         if self._fh is not None:
             self.flush()
             self._fh.close()
-            self._fh = None
+            self._fh = None  # type: ignore[assignment]
 
     def __enter__(self) -> "LogWriter":
         return self

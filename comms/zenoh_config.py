@@ -16,6 +16,7 @@ import json
 import os
 import re
 import socket
+from pathlib import Path
 from typing import Any
 
 from config.fields import param
@@ -221,7 +222,7 @@ def endpoint_for_run(params: ZenohParams, run_dir: str | os.PathLike, run_id: st
     if params.transport == "unix":
         base = os.path.abspath(params.socket_dir or os.fspath(run_dir))
         from comms.runfolder import RunFolder
-        path = os.fspath(RunFolder(base).socket_path())
+        path = os.fspath(RunFolder(Path(base)).socket_path())
         if len(os.fsencode(path)) > UNIX_PATH_MAX:
             digest = hashlib.sha256(f"{path}\0{run_id}".encode()).hexdigest()[:16]
             path = f"/tmp/auvfleet-{digest}.sock"

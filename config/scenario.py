@@ -290,10 +290,10 @@ class Scenario:
             if f.vehicle not in ids:
                 fail(f"faults[{i}].vehicle", f"no vehicle with id {f.vehicle}")
         T, clock, w = self.guidance.T, self.clock, self.world
-        for key, v in (("guidance.T", T), ("clock.tick_s", clock.tick_s),
-                       ("clock.plant_dt_s", clock.plant_dt_s), ("world.t_max_s", w.t_max_s)):
-            if not (isinstance(v, (int, float)) and np.isfinite(v) and v > 0):
-                fail(key, f"must be a finite number > 0, got {v!r}")
+        for key, value in (("guidance.T", T), ("clock.tick_s", clock.tick_s),
+                           ("clock.plant_dt_s", clock.plant_dt_s), ("world.t_max_s", w.t_max_s)):
+            if not (isinstance(value, (int, float)) and np.isfinite(value) and value > 0):
+                fail(key, f"must be a finite number > 0, got {value!r}")
         ratio = clock.tick_s / T
         if ratio > MAX_SAMPLES_PER_TICK:
             fail("clock.tick_s", f"{clock.tick_s} s is more than {MAX_SAMPLES_PER_TICK} samples of "

@@ -76,7 +76,7 @@ def _type_from_default(default: Any) -> Any:
     if dataclasses.is_dataclass(default) and not isinstance(default, type):
         return type(default)
     if isinstance(default, tuple):
-        return tuple[tuple(_type_from_default(v) for v in default)] if default else tuple[Any, ...]
+        return tuple[tuple(_type_from_default(v) for v in default)] if default else tuple[Any, ...]  # type: ignore[misc]
     if isinstance(default, (bool, int, float, str)):
         return type(default)
     return Any

@@ -8,6 +8,24 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).parent))   # tests import helpers from each other
 
+# Every test has exactly one tier marker: `unit` (pure functions, one component), `integration`
+# (several components in one process: in-process fleets, the CLI, zenoh sessions inside the test
+# process) or `system` (real OS processes over zenoh). A test or module may mark itself; otherwise
+# its file decides here. `slow` is orthogonal (minutes-long runs). `make test-fast` = unit + integration
+# without slow.
+TIERS = ("unit", "integration", "system")
+INTEGRATION_FILES = {
+    "test_bad_config.py", "test_estimation_closed_loop.py", "test_report.py", "test_scenarios.py",
+    "test_sensor_storm.py", "test_sweep.py", "test_zenoh_config.py",
+}
+
+
+def pytest_collection_modifyitems(config, items):
+    for item in items:
+        tiers = [t for t in TIERS if item.get_closest_marker(t) is not None]
+        if not tiers:
+            item.add_marker("integration" if item.path.name in INTEGRATION_FILES else "unit")
+
 
 @pytest.fixture
 def short_sim1():

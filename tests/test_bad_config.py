@@ -8,6 +8,7 @@ import sys
 import pytest
 
 from config.scenario import builtin_scenario
+from world.runtime.cli import main
 
 SIM1 = builtin_scenario("sim1").read_text()
 
@@ -25,20 +26,28 @@ CASES = {
 
 
 @pytest.mark.parametrize("case", sorted(CASES))
-def test_bad_scenario_is_refused_with_one_clear_line(case, tmp_path):
+def test_bad_scenario_is_refused_with_one_clear_line(case, tmp_path, capsys):
     text, key, problem = CASES[case]
     bad = tmp_path / f"{case}.toml"
     bad.write_text(text)
     out = tmp_path / "run"
-    proc = subprocess.run([sys.executable, "-m", "world.runtime.cli", "run", str(bad), "--out", str(out)],
-                          capture_output=True, text=True, timeout=60)
-    assert proc.returncode == 2, proc.stderr
-    lines = [l for l in proc.stderr.splitlines() if l.strip()]
-    assert len(lines) == 1, proc.stderr
+    assert main(["run", str(bad), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert len(lines) == 1, err
     line = lines[0]
     assert str(bad) in line and key in line and problem.lower() in line.lower(), line
-    assert "Traceback" not in proc.stderr
+    assert "Traceback" not in err
     assert not out.exists()          # nothing started, no run folder
+
+
+def test_the_command_line_process_refuses_with_exit_2_too(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text(CASES["unknown_key"][0])
+    proc = subprocess.run([sys.executable, "-m", "world.runtime.cli", "run", str(bad), "--out",
+                           str(tmp_path / "run")], capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2 and len(proc.stderr.strip().splitlines()) == 1, proc.stderr
+    assert not (tmp_path / "run").exists()
 
 
 def test_vehicle_process_refuses_a_bad_scenario_too(tmp_path):
@@ -51,11 +60,10 @@ def test_vehicle_process_refuses_a_bad_scenario_too(tmp_path):
     assert not (tmp_path / "r").exists()
 
 
-def test_a_run_folder_with_logs_is_not_reused(tmp_path):
+def test_a_run_folder_with_logs_is_not_reused(tmp_path, capsys):
     out = tmp_path / "run"
     (out / "logs").mkdir(parents=True)
     (out / "logs" / "world.msgpack").write_bytes(b"")
-    proc = subprocess.run([sys.executable, "-m", "world.runtime.cli", "run", "sim1", "--out", str(out)],
-                          capture_output=True, text=True, timeout=60)
-    assert proc.returncode == 2 and "already holds a run" in proc.stderr, proc.stderr
+    assert main(["run", "sim1", "--out", str(out), "--quiet"]) == 2
+    assert "already holds a run" in capsys.readouterr().err
     assert sorted(p.name for p in (out / "logs").iterdir()) == ["world.msgpack"]

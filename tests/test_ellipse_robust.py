@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from config.seeding import rng
-from world.obstacles import Ellipse, ellipse_distance_normal, pack_obstacles
+from comms.obstacles import Ellipse, ellipse_distance_normal, pack_obstacles
 
 pytestmark = pytest.mark.unit
 

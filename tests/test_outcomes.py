@@ -68,7 +68,7 @@ def test_a_vehicle_without_the_secret_refuses_to_start(tmp_path):
     env = {k: v for k, v in os.environ.items() if k != "AUVFLEET_SECRET"}
     args = [sys.executable, "-m", "vehicle", "--scenario", str(builtin_scenario("sim1")), "--id", "0",
             "--run-dir", str(tmp_path / "r"), "--endpoint", f"unixsock-stream/{tmp_path}/none.sock",
-            "--run-id", "x"]
+            "--run-id", "x", "--connect-timeout", "0.5"]
     proc = subprocess.run(args, capture_output=True, text=True, timeout=60, env=env)
     assert proc.returncode == 2
     lines = [ln for ln in proc.stderr.splitlines() if ln.strip()]

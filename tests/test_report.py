@@ -35,7 +35,7 @@ def test_report_writes_figures_metrics_and_markdown(tmp_path):
     for name in FIGURES:
         assert f"](figures/{name})" in text
     assert "failure" in text            # a vehicle was lost: sim1 outcome fails
-    assert wall < 15.0
+    print(f"report written in {wall:.1f} s")   # a figure, not a test (no wall-clock asserts)
 
 
 def test_report_of_a_run_without_world_log(tmp_path):

@@ -192,7 +192,7 @@ class VehicleAgent:
             jdx = [S.U, S.V, S.PSI]
             cov[2:, 2:] = J @ P[np.ix_(jdx, jdx)] @ J.T
             cov = 0.5 * (cov + cov.T)
-            msg = Estimate(sender=self.id, seq=self.seq, t=t, pos=tuple(float(v) for v in xh[S.X:S.PHI]),
+            msg = Estimate(sender=self.id, seq=self.seq, t=t, pos=tuple(float(v) for v in xh[S.X:S.PHI]),  # type: ignore[arg-type]
                            vel=(float(vel[0]), float(vel[1])), heading=float(_wrap(xh[S.PSI])),
                            speed=float(xh[S.U]), cov=tuple(float(v) for v in cov.ravel()),
                            tx_pos=(float(self.x[S.X]), float(self.x[S.Y])))

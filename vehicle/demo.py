@@ -110,7 +110,7 @@ def run_demo(out_dir: pathlib.Path, params: DemoParams = DemoParams(),
         "wall_s": wall,
     }
     _plot(out_dir / "demo.png", run, p)
-    summary["figure"] = str(out_dir / "demo.png")
+    summary["figure"] = str(out_dir / "demo.png")  # type: ignore[assignment]
     return summary
 
 

@@ -210,7 +210,7 @@ class AUVParams:
         """The parameter set of Fossen's MSS ``npsauv.m`` (rho, m = W/g, K_vdot, M_wdot differ)."""
         base = dict(rho=1025.0, m=53400.0 / 9.81, K_vdot=1.2e-4, M_wdot=-6.8e-3)
         base.update(overrides)
-        return cls(**base)
+        return cls(**base)  # type: ignore[arg-type]
 
     def u_equilibrium(self, n):
         """Straight-running surge speed (m/s) for propeller rate ``n`` (rad/s): u = 0.012 n (eq. 38)."""

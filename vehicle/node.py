@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from comms import keys, monitor
-from comms.messages import Ack, Telemetry, Truth, encode
+from comms.messages import Ack, Estimate, Sensing, Telemetry, Tick, Truth, encode
 from comms.runfolder import RunFolder
 from comms.runlog import LogWriter
 from comms.session import Mail, wait_matching
@@ -59,9 +59,9 @@ class VehicleNode(ProcessShell):
         self.run_dir = Path(run_dir)
         self.ready_s = ready_s
         self.agent = VehicleAgent(scenario, vid, log=self.log.write)
-        self.ticks: dict[int, object] = {}
-        self.sensing: dict[int, object] = {}
-        self.estimates: dict[int, dict[int, object]] = {}   # sender -> seq -> Estimate
+        self.ticks: dict[int, Tick] = {}
+        self.sensing: dict[int, Sensing] = {}
+        self.estimates: dict[int, dict[int, Estimate]] = {}   # sender -> seq -> Estimate
         self.heard_upto: dict[int, int] = {}                 # sender -> last seq heard
         self.next_k = 0
         self.telemetry_every = 10   # ticks

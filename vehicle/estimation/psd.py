@@ -45,7 +45,7 @@ def nearest_psd_keep_diagonal(A: np.ndarray, *, floor: float = 0.0, tol: float =
         dS = X - R
         Y_new = X.copy()
         np.fill_diagonal(Y_new, 1.0)                  # projection onto unit diagonal
-        if np.linalg.norm(Y_new - Y, "fro") <= tol * max(1.0, np.linalg.norm(Y, "fro")):
+        if np.linalg.norm(Y_new - Y, "fro") <= tol * max(1.0, np.linalg.norm(Y, "fro")):  # type: ignore[operator]
             Y = Y_new
             break
         Y = Y_new

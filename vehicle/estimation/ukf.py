@@ -140,7 +140,7 @@ class SPUKF:
         x0 = np.asarray(x0, dtype=float)
         if x0.shape != (N_STATES,) or not np.all(np.isfinite(x0)):
             raise ValueError("x0 must be a finite (12,) state")
-        self.x = self._angles.add(x0, 0.0)
+        self.x = self._angles.add(x0, 0.0)  # type: ignore[arg-type]
         P = params.matrix("P0") if P0 is None else _vec_or_mat(P0, "P0")
         self.P, _ = ensure_pd(P, params.eig_floor)
         self.repairs = 0
@@ -183,7 +183,7 @@ class SPUKF:
             Xf = rk4_step(self._f, X, u, self.dt, self.params.substeps)    # 2.2.1, batched
             ok = bool(np.all(np.isfinite(Xf)))
             if ok:
-                Xf[:, ANGLE_STATES] = self._angles.add(Xf, 0.0)[:, ANGLE_STATES]
+                Xf[:, ANGLE_STATES] = self._angles.add(Xf, 0.0)[:, ANGLE_STATES]  # type: ignore[arg-type]
                 x, P = unscented_transform(Xf, self.Wm, self.Wc, self.Q,
                                            self._angles.mean, self._angles.residual)  # 2.2.2-2.2.3
                 ok = bool(np.all(np.isfinite(x)) and np.all(np.isfinite(P)))

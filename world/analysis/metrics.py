@@ -482,7 +482,7 @@ def analyze(run_dir: Path) -> Analysis:
     fe_final = _nanmean(fe_mean[final_win]) if len(t) else None
 
     # -- estimation ------------------------------------------------------------------------------
-    est_all = {"pos": [], "psi": [], "u": [], "in2": []}
+    est_all: dict[str, list] = {"pos": [], "psi": [], "u": [], "in2": []}
     for vid in ids:
         s = series.get(vid)
         v = vehicles[str(vid)]

@@ -10,8 +10,9 @@ from __future__ import annotations
 
 import time
 from pathlib import Path
+from typing import cast
 
-from comms.messages import decode, encode
+from comms.messages import Estimate, Sensing, Tick, decode, encode
 from comms.runfolder import RunFolder
 from comms.runlog import LogWriter
 from vehicle.agent import VehicleAgent
@@ -34,12 +35,12 @@ def run_inprocess(scenario, run_dir: Path, *, progress=None, key: bytes | None =
         in_flight: list[bytes] = []          # estimates broadcast during the previous tick
         t0 = time.monotonic()
         while True:
-            tick = decode(encode(world.tick(), key), key, expect="tick")
-            heard = [decode(b, key, expect="estimate") for b in in_flight]
+            tick = cast(Tick, decode(encode(world.tick(), key), key, expect="tick"))
+            heard = [cast(Estimate, decode(b, key, expect="estimate")) for b in in_flight]
             in_flight = []
             for vid in tick.alive:
                 agent = agents[vid]
-                sensing = decode(encode(world.sensing(vid), key), key, expect="sensing")
+                sensing = cast(Sensing, decode(encode(world.sensing(vid), key), key, expect="sensing"))
                 for m in vehicle_tick(agent, sensing, tick.alive, heard):
                     in_flight.append(encode(m, key))
                 world.on_result(vid, tick.k, agent.truth, agent.seq)

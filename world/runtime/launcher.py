@@ -30,7 +30,7 @@ SECRET_ENV = ENV_NAME
 
 
 def versions() -> dict:
-    out = {"python": platform.python_version(), "platform": platform.platform()}
+    out: dict[str, str | None] = {"python": platform.python_version(), "platform": platform.platform()}
     for mod in ("numpy", "scipy", "zenoh", "filterpy", "msgpack"):
         try:
             m = __import__(mod)
@@ -227,6 +227,7 @@ def launch(scenario, run_dir: Path, *, quiet: bool = False, inherit_signals: boo
         # wait for the router to listen before starting its clients
         deadline = time.monotonic() + 30.0
         listening = False
+        ev: dict | None
         while not listening and time.monotonic() < deadline and not interrupted:
             try:
                 ev = sup.events.get(timeout=0.2)
@@ -298,7 +299,7 @@ def launch(scenario, run_dir: Path, *, quiet: bool = False, inherit_signals: boo
     if not summary and "error" not in status and interrupted_by is None:
         status["error"] = "the world wrote no summary"
     state, reason = outcome(summary, error=status.get("error"), interrupted=interrupted_by)
-    said = {name: folder.last_line(folder.stderr(name)) for name in sup.children if name != "world"}
+    last_words = {name: folder.last_line(folder.stderr(name)) for name in sup.children if name != "world"}
     record.update({
         "status": state,
         "reason": reason,
@@ -308,7 +309,7 @@ def launch(scenario, run_dir: Path, *, quiet: bool = False, inherit_signals: boo
         "exit_times": {name: c.ended for name, c in sup.children.items()},
         "stop_reason": summary.get("stop_reason"),
         "world_exit": (world_end or {}).get("reason"),
-        "deaths": death_lines(summary, exit_codes, said),
+        "deaths": death_lines(summary, exit_codes, last_words),
     })
     if status.get("error"):
         record["error"] = status["error"]

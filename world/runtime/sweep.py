@@ -356,7 +356,7 @@ def result_rows(results: list[RunResult], axes: list[str]) -> tuple[list[str], l
     rows = []
     for r in sorted(results, key=lambda r: (tuple(r.spec.point[a] for a in axes), r.spec.seed)):
         s = r.metrics.get("scalars", {})
-        row = {a: r.spec.point[a] for a in axes}
+        row: dict[str, Any] = {a: r.spec.point[a] for a in axes}
         row.update(seed=r.spec.seed, status=r.status, run=f"runs/{r.spec.slug}",
                    stop_reason=(r.metrics.get("run") or {}).get("stop_reason") or "")
         row.update({k: _cell(s.get(k)) for k in scalar_keys})
