@@ -119,7 +119,8 @@ def test_sweep_runs_resumes_and_aggregates(tmp_path):
     assert len(fake.calls) == 12
     assert {c[4] for c in fake.calls} == {60.0} and {c[2] for c in fake.calls} == {0.0}
     log = err.getvalue()
-    assert "12/12 runs done (0 skipped, 1 failed)" in log and "ETA" in log
+    last = log.replace("\r", "\n").splitlines()
+    assert any("12/12" in ln and "0 skipped, 1 failed" in ln for ln in last), log   # the tqdm bar
 
     rows = read_csv(out / "results.csv")
     assert len(rows) == 12
@@ -176,6 +177,14 @@ def test_intervals():
     assert m == 0.75 and 0.0 < lo < 0.75 < hi <= 1.0
     assert interval([None, float("nan")])[3] == 0
     assert interval([5.0]) == (5.0, 5.0, 5.0, 1)
+    # Wilson (scipy.stats.binomtest): 3 of 4
+    assert interval([1, 1, 0, 1], binary=True)[1:3] == pytest.approx((0.3006418, 0.9544127), abs=1e-6)
+    # a bounded metric near its bound: the t-interval leaves the range, the bootstrap one does not
+    vals = [0.0, 0.0, 0.0, 0.1, 0.9]
+    assert interval(vals)[1] < 0.0
+    m, lo, hi, n = interval(vals, bounded=True)
+    assert 0.0 <= lo <= m <= hi <= 0.9 and n == 5
+    assert interval(vals, bounded=True) == interval(vals, bounded=True)      # seeded: repeatable
 
 
 def test_shipped_experiments_are_valid():

@@ -23,6 +23,7 @@ import numpy as np
 
 from comms.channel import Link, SendSchedule
 from comms.messages import Estimate
+from config.angles import wrap_angle
 from config.seeding import rng
 from vehicle import state as S
 from vehicle.control import ControllerState, autopilot
@@ -49,10 +50,6 @@ def ground_velocity(x: np.ndarray) -> np.ndarray:
     """Horizontal over-ground velocity (NED) from body velocities and heading (level flight)."""
     c, s = math.cos(x[S.PSI]), math.sin(x[S.PSI])
     return np.array([x[S.U] * c - x[S.V] * s, x[S.U] * s + x[S.V] * c])
-
-
-def _wrap(a: float) -> float:
-    return (a + math.pi) % (2 * math.pi) - math.pi
 
 
 @dataclass
@@ -193,7 +190,7 @@ class VehicleAgent:
             cov[2:, 2:] = J @ P[np.ix_(jdx, jdx)] @ J.T
             cov = 0.5 * (cov + cov.T)
             msg = Estimate(sender=self.id, seq=self.seq, t=t, pos=tuple(float(v) for v in xh[S.X:S.PHI]),  # type: ignore[arg-type]
-                           vel=(float(vel[0]), float(vel[1])), heading=float(_wrap(xh[S.PSI])),
+                           vel=(float(vel[0]), float(vel[1])), heading=float(wrap_angle(xh[S.PSI])),
                            speed=float(xh[S.U]), cov=tuple(float(v) for v in cov.ravel()),
                            tx_pos=(float(self.x[S.X]), float(self.x[S.Y])))
             self.counts["tx"] += 1

@@ -12,6 +12,7 @@ import math
 
 import numpy as np
 
+from config.angles import wrap_angle
 from config.fields import param
 from vehicle.dynamics import AUVParams
 from vehicle.state import PSI, Q, R, THETA, U, V, Z
@@ -63,14 +64,6 @@ class ControllerGains:
 @dataclasses.dataclass(frozen=True)
 class ControllerState:
     """The autopilot is static (memoryless); the state is kept for a stable interface."""
-
-
-def wrap_angle(a: float) -> float:
-    """``a`` wrapped to (-pi, pi]."""
-    w = math.fmod(a + math.pi, 2.0 * math.pi)
-    if w <= 0.0:
-        w += 2.0 * math.pi
-    return w - math.pi
 
 
 def speed_control(u: float, udot_c: float, u_c: float, gains: ControllerGains,

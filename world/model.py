@@ -61,6 +61,41 @@ def pair_separations(xy: np.ndarray) -> np.ndarray:
 
 
 @dataclass
+class CollisionBook:
+    """The one collision bookkeeping (the world's tracker and the metrics both use it): a collision
+    is the first time a (vehicle, obstacle) pair has clearance <= 0, or a vehicle pair is closer
+    than ``collision_distance``; it also keeps the smallest clearance and separation seen."""
+
+    collisions: list[dict] = field(default_factory=list)
+    min_clearance: float = float("inf")
+    min_separation: float = float("inf")
+    _in_contact: set = field(default_factory=set)
+
+    def observe(self, t: float, ids: list[int], xy: np.ndarray, obstacles, collision_distance: float) -> None:
+        """Positions ``xy`` (N, 2) of vehicles ``ids`` (sorted) at time ``t``."""
+        if not len(ids):
+            return
+        c = clearances(obstacles, xy)
+        if c.size:
+            self.min_clearance = min(self.min_clearance, float(c.min()))
+            for a, b in zip(*np.nonzero(c <= 0.0)):
+                key = ("obstacle", ids[a], int(b))
+                if key not in self._in_contact:
+                    self._in_contact.add(key)
+                    self.collisions.append({"t": t, "kind": "obstacle", "vehicle": ids[a],
+                                            "obstacle": int(b)})
+        if len(ids) > 1:
+            s = pair_separations(xy)
+            self.min_separation = min(self.min_separation, float(s.min()))
+            for a, b in zip(*np.nonzero(np.triu(s < collision_distance, 1))):
+                key = ("vehicle", ids[a], ids[b])
+                if key not in self._in_contact:
+                    self._in_contact.add(key)
+                    self.collisions.append({"t": t, "kind": "vehicle", "vehicle": ids[a],
+                                            "other": ids[b]})
+
+
+@dataclass
 class WorldTracker:
     """Running record of what the world has seen: arrival streaks, collisions, extremes."""
 
@@ -69,34 +104,26 @@ class WorldTracker:
     settle_time: float
     settle_speed: float = float("inf")
     arrived_since: dict[int, float | None] = field(default_factory=dict)
-    collisions: list[dict] = field(default_factory=list)
-    min_clearance: float = float("inf")
-    min_separation: float = float("inf")
-    _in_contact: set = field(default_factory=set)
+    book: CollisionBook = field(default_factory=CollisionBook)
+
+    @property
+    def collisions(self) -> list[dict]:
+        return self.book.collisions
+
+    @property
+    def min_clearance(self) -> float:
+        return self.book.min_clearance
+
+    @property
+    def min_separation(self) -> float:
+        return self.book.min_separation
 
     def observe(self, t: float, truth: dict[int, np.ndarray], obstacles, waypoint,
                 collision_distance: float) -> None:
         ids = sorted(truth)
         xy = np.array([truth[i][6:8] for i in ids]) if ids else np.zeros((0, 2))
         if len(ids):
-            c = clearances(obstacles, xy)
-            if c.size:
-                self.min_clearance = min(self.min_clearance, float(c.min()))
-                for a, b in zip(*np.nonzero(c <= 0.0)):
-                    key = ("obstacle", ids[a], int(b))
-                    if key not in self._in_contact:
-                        self._in_contact.add(key)
-                        self.collisions.append({"t": t, "kind": "obstacle", "vehicle": ids[a],
-                                                "obstacle": int(b)})
-            if len(ids) > 1:
-                s = pair_separations(xy)
-                self.min_separation = min(self.min_separation, float(s.min()))
-                for a, b in zip(*np.nonzero(np.triu(s < collision_distance, 1))):
-                    key = ("vehicle", ids[a], ids[b])
-                    if key not in self._in_contact:
-                        self._in_contact.add(key)
-                        self.collisions.append({"t": t, "kind": "vehicle", "vehicle": ids[a],
-                                                "other": ids[b]})
+            self.book.observe(t, ids, xy, obstacles, collision_distance)
             if waypoint is not None:
                 dist = np.linalg.norm(xy - np.asarray(waypoint, float)[None, :], axis=1)
                 speed = np.array([np.hypot(truth[i][0], truth[i][1]) for i in ids])

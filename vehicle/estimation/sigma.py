@@ -10,12 +10,9 @@ from __future__ import annotations
 from typing import Callable, Sequence
 
 import numpy as np
+
+from config.angles import wrap_angle  # noqa: F401  (the one angle wrap; re-exported)
 from filterpy.kalman import MerweScaledSigmaPoints
-
-
-def wrap_angle(a: np.ndarray) -> np.ndarray:
-    """Angles wrapped to (-pi, pi]."""
-    return np.pi - np.mod(np.pi - np.asarray(a, dtype=float), 2.0 * np.pi)
 
 
 class AngleAware:

@@ -33,6 +33,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from config.angles import wrap_angle
+
 from vehicle.control import Command
 from vehicle.guidance.params import GuidanceParams
 
@@ -196,11 +198,6 @@ def heading_frame(f, psi):
     f = np.asarray(f, dtype=float)
     c, s = np.cos(psi), np.sin(psi)
     return f[..., 0] * c + f[..., 1] * s, -f[..., 0] * s + f[..., 1] * c
-
-
-def wrap_angle(a):
-    """Wrap to (-pi, pi]."""
-    return np.pi - np.mod(np.pi - np.asarray(a, dtype=float), 2.0 * np.pi)
 
 
 def command_from_clamped(f_par, f_perp, u_prev, psi_prev, r_prev, params: GuidanceParams):

@@ -33,8 +33,9 @@ from typing import Any
 
 import numpy as np
 
-from world.model import clearances
+from world.model import CollisionBook, clearances
 from comms.runfolder import RunFolder
+from config.angles import wrap_angle
 from world.analysis.rundata import RunLogs, load_run
 
 METRICS_VERSION = 1
@@ -287,7 +288,8 @@ def _rms(a) -> float | None:
 
 
 def wrap(a):
-    return (np.asarray(a, float) + np.pi) % (2 * np.pi) - np.pi
+    """Kept for callers of the old name: the one angle wrap (config.angles), on arrays."""
+    return np.asarray(wrap_angle(np.asarray(a, float)))
 
 
 def contact_events(t: np.ndarray, ids: list[int], xy: np.ndarray, obstacles,
@@ -295,28 +297,13 @@ def contact_events(t: np.ndarray, ids: list[int], xy: np.ndarray, obstacles,
     """Collisions recomputed from the truth, counted like the world's tracker: the first time each
     (vehicle, obstacle) pair has clearance <= 0 and each vehicle pair is closer than
     ``collision_distance``."""
-    K, N, _ = xy.shape
-    events: list[dict] = []
-    if K == 0 or N == 0:
-        return events
-    flat = xy.reshape(-1, 2)
-    good = np.all(np.isfinite(flat), axis=1)
-    if obstacles:
-        c = np.full((flat.shape[0], len(obstacles)), np.inf)
-        if good.any():
-            c[good] = clearances(obstacles, flat[good])
-        hit = (c <= 0.0).reshape(K, N, len(obstacles))
-        for a, b in zip(*np.nonzero(hit.any(axis=0))):
-            k = int(np.argmax(hit[:, a, b]))
-            events.append({"t": float(t[k]), "kind": "obstacle", "vehicle": ids[a], "obstacle": int(b)})
-    if N > 1:
-        s = np.linalg.norm(xy[:, :, None, :] - xy[:, None, :, :], axis=-1)
-        close = np.triu(np.ones((N, N), bool), 1)[None] & (s < collision_distance)
-        for a, b in zip(*np.nonzero(close.any(axis=0))):
-            k = int(np.argmax(close[:, a, b]))
-            events.append({"t": float(t[k]), "kind": "vehicle", "vehicle": ids[a], "other": ids[b]})
-    events.sort(key=lambda e: (e["t"], e["kind"], e["vehicle"]))
-    return events
+    book = CollisionBook()
+    order = np.argsort(ids, kind="stable")
+    for k in range(xy.shape[0]):
+        live = [int(c) for c in order if np.all(np.isfinite(xy[k, c]))]
+        if live:
+            book.observe(float(t[k]), [ids[c] for c in live], xy[k, live], obstacles, collision_distance)
+    return sorted(book.collisions, key=lambda e: (e["t"], e["kind"], e["vehicle"]))
 
 
 def link_stats(rx_rows: list[dict]) -> dict:

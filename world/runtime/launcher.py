@@ -134,31 +134,29 @@ class Supervisor:
 
 
 class Progress:
-    """One status line: sim time, real-time factor, vehicles alive."""
+    """A tqdm progress bar of simulated time, with the real-time factor and vehicles alive
+    (updated at most every ``every_s`` wall seconds when the stream is not a terminal)."""
 
     def __init__(self, stream=sys.stderr, every_s: float = 2.0) -> None:
         self.stream = stream
-        self.tty = stream.isatty()
         self.every_s = every_s
-        self.last = 0.0
+        self.bar = None
 
     def show(self, ev: dict, t_max: float, n: int) -> None:
-        now = time.monotonic()
-        if not self.tty and now - self.last < self.every_s:
-            return
-        self.last = now
-        line = (f"t = {ev['t']:7.1f} / {t_max:.0f} s   x{ev.get('rtf', 0):5.1f} real time   "
-                f"alive {len(ev.get('alive', []))}/{n}")
-        if self.tty:
-            self.stream.write("\r" + line)
-        else:
-            self.stream.write(line + "\n")
-        self.stream.flush()
+        from tqdm import tqdm
+        if self.bar is None:
+            tty = self.stream.isatty()
+            self.bar = tqdm(total=round(t_max, 3), unit="s sim", file=self.stream, dynamic_ncols=True,
+                            mininterval=0.2 if tty else self.every_s, leave=True,
+                            bar_format="{l_bar}{bar}| {n:.0f}/{total:.0f} s sim [{elapsed}<{remaining}{postfix}]")
+        self.bar.set_postfix_str(f"x{ev.get('rtf', 0):.1f} real time, alive {len(ev.get('alive', []))}/{n}",
+                                 refresh=False)
+        self.bar.update(max(0.0, min(float(ev["t"]), self.bar.total) - self.bar.n))
 
     def done(self) -> None:
-        if self.tty:
-            self.stream.write("\n")
-            self.stream.flush()
+        if self.bar is not None:
+            self.bar.close()
+            self.bar = None
 
 
 def default_run_dir(scenario, root: Path = Path("runs")) -> Path:

@@ -62,6 +62,9 @@ SUMMARY_METRICS = (
     ("arrival_time_max_s", "arrival time, last vehicle (s)"),
 )
 BINARY_METRICS = {"success", "success_sim1", "success_sim2", "all_arrived"}
+# metrics with a natural range (all >= 0; delivered_ratio in [0, 1]): their intervals stay inside it
+BOUNDED_METRICS = {"formation_error_final", "delivered_ratio", "peer_error_mean_m", "aoi_mean_s",
+                   "arrival_time_max_s"}
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -305,13 +308,16 @@ def _hms(s: float) -> str:
 
 
 class SweepProgress:
-    """One line per finished run: done / total, elapsed, ETA."""
+    """A tqdm bar over the runs (done / total, elapsed, ETA), with the last run's outcome."""
 
     def __init__(self, name: str, total: int, skipped: int, stream=sys.stderr) -> None:
+        from tqdm import tqdm
         self.name, self.total, self.skipped, self.stream = name, total, skipped, stream
         self.t0 = time.monotonic()
         self.new = 0
         self.failed = 0
+        self.bar = tqdm(total=total, initial=skipped, unit="run", file=stream, desc=f"sweep {name}",
+                        dynamic_ncols=True, mininterval=0.0, leave=True)
 
     def line(self, res: RunResult | None = None) -> str:
         done = self.skipped + self.new
@@ -329,7 +335,14 @@ class SweepProgress:
     def update(self, res: RunResult) -> None:
         self.new += 1
         self.failed += res.status != "completed"
-        print(self.line(res), file=self.stream, flush=True)
+        ok = res.metrics.get("scalars", {}).get("success")
+        self.bar.set_postfix_str(f"{self.skipped} skipped, {self.failed} failed; {res.spec.slug}: {res.status}"
+                                 + (f", success {'yes' if ok else 'no'}" if res.status == "completed" else ""),
+                                 refresh=False)
+        self.bar.update(1)
+
+    def close(self) -> None:
+        self.bar.close()
 
 
 # --------------------------------------------------------------------------------------------------
@@ -375,25 +388,35 @@ def write_csv(path: Path, cols: list[str], rows: list[dict]) -> Path:
     return path
 
 
-def interval(values, binary: bool = False) -> tuple[float, float, float, int]:
-    """(mean, low, high, n) over the finite values: 95 % Student-t interval of the mean, or the
-    Wilson score interval for 0/1 outcomes. NaNs if there is no value."""
+def interval(values, binary: bool = False, bounded: bool = False) -> tuple[float, float, float, int]:
+    """(mean, low, high, n) over the finite values, a 95 % interval from ``scipy.stats``:
+
+    - ``binary`` (0/1 outcomes): the Wilson score interval of the rate (``binomtest``);
+    - ``bounded`` (a metric with a natural range, e.g. >= 0 or in [0, 1]): the BCa bootstrap
+      interval of the mean (9999 resamples, seeded), which lies within the range of the data and so
+      never leaves the metric's natural range (a t-interval can go below 0);
+    - otherwise the Student-t interval of the mean.
+    NaNs if there is no value; a single value (or all equal) gives a zero-width interval."""
+    from scipy import stats
     v = np.asarray([x for x in values if x is not None and np.isfinite(x)], float)
     n = len(v)
     if n == 0:
         return math.nan, math.nan, math.nan, 0
     m = float(v.mean())
     if binary:
-        z = 1.959963984540054
-        den = 1 + z * z / n
-        c = (m + z * z / (2 * n)) / den
-        h = z * math.sqrt(m * (1 - m) / n + z * z / (4 * n * n)) / den
-        return m, max(0.0, c - h), min(1.0, c + h), n
-    if n == 1:
-        return m, m, m, 1
-    from scipy.stats import t as student_t
-    h = float(student_t.ppf(0.975, n - 1) * v.std(ddof=1) / math.sqrt(n))
-    return m, m - h, m + h, n
+        ci = stats.binomtest(int(round(v.sum())), n).proportion_ci(confidence_level=0.95, method="wilson")
+        return m, float(ci.low), float(ci.high), n
+    if n == 1 or float(v.max()) == float(v.min()):
+        return m, m, m, n
+    if bounded:
+        from config.seeding import rng
+        res = stats.bootstrap((v,), np.mean, confidence_level=0.95, n_resamples=9999, method="BCa",
+                              rng=rng(0, "sweep", "bootstrap", n))
+        lo, hi = float(res.confidence_interval.low), float(res.confidence_interval.high)
+        if math.isfinite(lo) and math.isfinite(hi):
+            return m, max(lo, float(v.min())), min(hi, float(v.max())), n
+    lo, hi = stats.t.interval(0.95, n - 1, loc=m, scale=float(v.std(ddof=1)) / math.sqrt(n))
+    return m, float(lo), float(hi), n
 
 
 def _value(r: RunResult, key: str):
@@ -415,7 +438,7 @@ def summarize(results: list[RunResult], axes: list[str]) -> tuple[list[str], lis
         ok = [r for r in rs if r.status == "completed"]
         row = dict(zip(axes, combo), runs=len(rs), completed=len(ok))
         for key, _ in SUMMARY_METRICS:
-            m, lo, hi, n = interval([_value(r, key) for r in ok], key in BINARY_METRICS)
+            m, lo, hi, n = interval([_value(r, key) for r in ok], key in BINARY_METRICS, key in BOUNDED_METRICS)
             row.update({f"{key}_mean": _cell(m), f"{key}_lo": _cell(lo), f"{key}_hi": _cell(hi), f"{key}_n": n})
         rows.append(row)
     return cols, rows
@@ -443,7 +466,8 @@ def summary_plots(results: list[RunResult], axes_values: dict[str, tuple], figdi
         for ax, (key, label) in zip(axs.ravel(), SUMMARY_METRICS):
             for ci, combo in enumerate(combos):
                 sel = [r for r in done if all(r.spec.point[o] == v for o, v in zip(others, combo))]
-                stats = [interval([_value(r, key) for r in sel if r.spec.point[xp] == x], key in BINARY_METRICS)
+                stats = [interval([_value(r, key) for r in sel if r.spec.point[xp] == x], key in BINARY_METRICS,
+                                      key in BOUNDED_METRICS)
                          for x in xs]
                 m, lo, hi, _ = (np.asarray(c, float) for c in zip(*stats))
                 lab = ", ".join(f"{o} = {v:g}" for o, v in zip(others, combo)) or "all runs"
@@ -505,10 +529,10 @@ def run_sweep(experiment_path: str | Path, out: str | Path | None = None, jobs: 
             results.append(RunResult(spec=spec, status="completed", metrics=m, skipped=True))
         else:
             todo.append(spec)
-    prog = SweepProgress(exp.info.name, len(specs), len(results), stream)
     print(f"sweep {exp.info.name}: {len(specs)} runs ({len(grid_points(exp.grid))} grid points x "
           f"{len(exp.info.seeds)} seeds, mode {exp.info.mode}), {len(results)} already completed, "
           f"{len(todo)} to run, {jobs} at a time -> {out}", file=stream, flush=True)
+    prog = SweepProgress(exp.info.name, len(specs), len(results), stream)
     interrupted = False
     pool = ThreadPoolExecutor(max_workers=jobs, thread_name_prefix="sweep")
     try:
@@ -538,6 +562,7 @@ def run_sweep(experiment_path: str | Path, out: str | Path | None = None, jobs: 
                     results.append(res)
     finally:
         pool.shutdown(wait=True, cancel_futures=True)
+        prog.close()
     write_outputs(out, exp, results)
     n_ok = sum(r.status == "completed" for r in results)
     print(f"sweep {exp.info.name}: {n_ok}/{len(specs)} runs completed; results in {out / 'results.csv'}",
