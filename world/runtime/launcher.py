@@ -20,6 +20,7 @@ import time
 import uuid
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 from comms.auth import ENV_NAME, new_secret, secret_to_env
 from comms.runfolder import RunFolder
@@ -140,7 +141,7 @@ class Progress:
     def __init__(self, stream=sys.stderr, every_s: float = 2.0) -> None:
         self.stream = stream
         self.every_s = every_s
-        self.bar = None
+        self.bar: Any = None
 
     def show(self, ev: dict, t_max: float, n: int) -> None:
         from tqdm import tqdm
