@@ -3,22 +3,19 @@
 The launcher writes the run folder (resolved scenario, seed, versions, run id), creates the run's
 secret (handed to the children in their environment, never on a command line, never logged), starts
 the world process and one process per vehicle with ``subprocess`` (never ``fork``), relays progress,
-and shuts everything down cleanly on Ctrl-C, SIGTERM or any failure. :class:`Supervisor` is the one
-place that starts, watches and stops processes.
+and shuts everything down cleanly on Ctrl-C, SIGTERM or any failure.
+:class:`world.runtime.supervisor.Supervisor` is the one place that starts, watches and stops processes.
 """
 from __future__ import annotations
 
-import json
 import os
 import platform
 import queue
 import signal
-import subprocess
 import sys
 import threading
 import time
 import uuid
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -26,6 +23,7 @@ from comms.auth import ENV_NAME, new_secret, secret_to_env
 from comms.runfolder import RunFolder
 from comms.zenoh_config import endpoint_for_run
 from world.runtime.outcome import death_lines, outcome
+from world.runtime.supervisor import Child, Supervisor  # noqa: F401  (re-exported)
 
 SECRET_ENV = ENV_NAME
 
@@ -45,93 +43,6 @@ def versions() -> dict:
     except Exception:
         pass
     return out
-
-
-@dataclass
-class Child:
-    name: str
-    proc: subprocess.Popen
-    started: float
-    returncode: int | None = None
-    ended: float | None = None
-
-
-@dataclass
-class Supervisor:
-    """Starts, watches and stops the processes of one run."""
-
-    run_dir: Path
-    env: dict
-    children: dict[str, Child] = field(default_factory=dict)
-    events: "queue.Queue[dict]" = field(default_factory=queue.Queue)
-
-    def start(self, name: str, argv: list[str], *, read_events: bool = False) -> Child:
-        folder = RunFolder(self.run_dir)
-        folder.make()
-        err = open(folder.stderr(name), "ab")
-        out = subprocess.PIPE if read_events else open(folder.stdout(name), "ab")
-        proc = subprocess.Popen(argv, stdout=out, stderr=err, stdin=subprocess.DEVNULL, env=self.env,
-                                cwd=os.getcwd(), start_new_session=True)
-        child = Child(name, proc, time.time())
-        self.children[name] = child
-        if read_events:
-            threading.Thread(target=self._read_events, args=(name, proc), daemon=True).start()
-        return child
-
-    def _read_events(self, name: str, proc: subprocess.Popen) -> None:
-        for line in proc.stdout:   # type: ignore[union-attr]
-            try:
-                ev = json.loads(line)
-            except ValueError:
-                continue
-            if isinstance(ev, dict):
-                ev["_from"] = name
-                self.events.put(ev)
-
-    def poll(self) -> list[Child]:
-        """Children that ended since the last poll."""
-        ended = []
-        for c in self.children.values():
-            if c.returncode is None and c.proc.poll() is not None:
-                c.returncode, c.ended = c.proc.returncode, time.time()
-                ended.append(c)
-        return ended
-
-    def running(self) -> list[Child]:
-        return [c for c in self.children.values() if c.returncode is None and c.proc.poll() is None]
-
-    def stop_all(self, grace_s: float = 5.0) -> None:
-        """SIGTERM (and SIGCONT) everybody still running, then SIGKILL whoever is left after ``grace_s``."""
-        for c in self.running():
-            try:
-                c.proc.send_signal(signal.SIGTERM)
-                c.proc.send_signal(signal.SIGCONT)   # a stopped (frozen) process must wake to exit
-            except ProcessLookupError:
-                pass
-        deadline = time.monotonic() + grace_s
-        for c in self.children.values():
-            left = max(0.0, deadline - time.monotonic())
-            try:
-                c.proc.wait(timeout=left)
-            except subprocess.TimeoutExpired:
-                c.proc.kill()
-                c.proc.wait()
-        self.poll()
-
-    def wait_all(self, timeout_s: float) -> bool:
-        """Wait for every child to end by itself; False if some are still running at the deadline."""
-        deadline = time.monotonic() + timeout_s
-        while self.running():
-            if time.monotonic() >= deadline:
-                return False
-            for c in self.running():
-                try:
-                    c.proc.wait(timeout=0.02)
-                except subprocess.TimeoutExpired:
-                    pass
-            self.poll()
-        self.poll()
-        return True
 
 
 class Progress:
