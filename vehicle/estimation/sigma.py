@@ -15,10 +15,7 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-
-def wrap_angle(a: np.ndarray) -> np.ndarray:
-    """Angles wrapped to (-pi, pi]."""
-    return np.pi - np.mod(np.pi - np.asarray(a, dtype=float), 2.0 * np.pi)
+from config.angles import wrap_angle  # noqa: F401  (the one angle wrap; re-exported)
 
 
 class AngleAware:

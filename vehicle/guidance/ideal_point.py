@@ -11,8 +11,8 @@ Batched over points; f is held constant over each step of length dt (the guidanc
 """
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
 
@@ -42,7 +42,7 @@ class IdealPointState:
     a: np.ndarray  # (N, 2) m/s^2, lagged applied acceleration
 
     @classmethod
-    def at_rest(cls, positions) -> "IdealPointState":
+    def at_rest(cls, positions) -> IdealPointState:
         x = np.array(positions, dtype=float).reshape(-1, 2)
         return cls(x=x, v=np.zeros_like(x), a=np.zeros_like(x))
 
@@ -90,8 +90,10 @@ def simulate_fleets(positions, guidance, point: IdealPointParams, steps: int, wa
     known exactly). Returns (final positions (R, n, 2), final velocities (R, n, 2), trajectory
     (n_records, R, n, 2)).
     """
-    from vehicle.guidance.field import total_force_batch  # local: keeps this module plant-free
     from comms.obstacles import pack_obstacles
+    from vehicle.guidance.field import (
+        total_force_batch,  # local: keeps this module plant-free
+    )
 
     x0 = np.asarray(positions, dtype=float)
     R, n, _ = x0.shape
@@ -101,10 +103,13 @@ def simulate_fleets(positions, guidance, point: IdealPointParams, steps: int, wa
     if velocities is not None:
         state = IdealPointState(x=state.x, v=np.asarray(velocities, float).reshape(-1, 2).copy(), a=state.a)
 
+    rotor = [None]  # the rotor's hysteresis state, carried from sample to sample
+
     def force(x, v):
         xf = x.reshape(R, n, 2)
         peers = xf[:, idx, :].reshape(R * n, n - 1, 2)
-        f, _ = total_force_batch(x, v, waypoint, packed, peers, guidance)
+        f, parts = total_force_batch(x, v, waypoint, packed, peers, guidance, rotor_state=rotor[0])
+        rotor[0] = parts.rotor_state
         return f
 
     final, traj = simulate(state, force, point, steps, record_every)

@@ -3,39 +3,38 @@
 The launcher writes the run folder (resolved scenario, seed, versions, run id), creates the run's
 secret (handed to the children in their environment, never on a command line, never logged), starts
 the world process with ``subprocess`` and one process per vehicle, relays progress, and shuts
-everything down cleanly on Ctrl-C, SIGTERM or any failure. :class:`Supervisor` is the one place that
-starts, watches and stops processes. Vehicles are forked from a warm fork server
+everything down cleanly on Ctrl-C, SIGTERM or any failure. :class:`world.runtime.supervisor.Supervisor`
+is the one place that starts, watches and stops processes. Vehicles are forked from a warm fork server
 (``world/runtime/forkserver.py``: imports and compiled kernels loaded once, no zenoh session and no
 thread at fork time), or, with ``AUVFLEET_SPAWN=exec`` or if the server cannot start, each started
 with ``subprocess``; either way a vehicle is ``python -m vehicle`` in its own session.
 """
 from __future__ import annotations
 
-import json
 import os
 import platform
 import queue
 import signal
-import subprocess
 import sys
 import threading
 import time
 import uuid
-from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 from comms.auth import ENV_NAME, new_secret, secret_to_env
 from comms.runfolder import RunFolder
 from comms.zenoh_config import endpoint_for_run
-from world.runtime.forkserver import ForkedProc, ForkServer
+from world.runtime.forkserver import ForkServer
 from world.runtime.forkserver import enabled as forkserver_enabled
 from world.runtime.outcome import death_lines, outcome
+from world.runtime.supervisor import Child, Supervisor  # noqa: F401  (re-exported)
 
 SECRET_ENV = ENV_NAME
 
 
 def versions() -> dict:
-    out = {"python": platform.python_version(), "platform": platform.platform()}
+    out: dict[str, str | None] = {"python": platform.python_version(), "platform": platform.platform()}
     for mod in ("numpy", "scipy", "zenoh", "filterpy", "msgpack"):
         try:
             m = __import__(mod)
@@ -51,133 +50,30 @@ def versions() -> dict:
     return out
 
 
-@dataclass
-class Child:
-    name: str
-    proc: subprocess.Popen | ForkedProc
-    started: float
-    returncode: int | None = None
-    ended: float | None = None
-
-
-@dataclass
-class Supervisor:
-    """Starts, watches and stops the processes of one run."""
-
-    run_dir: Path
-    env: dict
-    children: dict[str, Child] = field(default_factory=dict)
-    events: "queue.Queue[dict]" = field(default_factory=queue.Queue)
-    forkserver: ForkServer | None = None       # warm vehicle fork server (world/runtime/forkserver.py)
-
-    def start_vehicle(self, name: str, args: list[str]) -> Child:
-        """``python -m vehicle args``: forked from the warm fork server when there is one (same
-        run-folder files, own session), else started as its own interpreter."""
-        if self.forkserver is not None:
-            folder = RunFolder(self.run_dir)
-            folder.make()
-            proc = self.forkserver.spawn(name, args, str(folder.stdout(name)), str(folder.stderr(name)))
-            if proc is not None:
-                child = Child(name, proc, time.time())
-                self.children[name] = child
-                return child
-        return self.start(name, [sys.executable, "-m", "vehicle", *args])
-
-    def start(self, name: str, argv: list[str], *, read_events: bool = False) -> Child:
-        folder = RunFolder(self.run_dir)
-        folder.make()
-        err = open(folder.stderr(name), "ab")
-        out = subprocess.PIPE if read_events else open(folder.stdout(name), "ab")
-        proc = subprocess.Popen(argv, stdout=out, stderr=err, stdin=subprocess.DEVNULL, env=self.env,
-                                cwd=os.getcwd(), start_new_session=True)
-        child = Child(name, proc, time.time())
-        self.children[name] = child
-        if read_events:
-            threading.Thread(target=self._read_events, args=(name, proc), daemon=True).start()
-        return child
-
-    def _read_events(self, name: str, proc: subprocess.Popen) -> None:
-        for line in proc.stdout:   # type: ignore[union-attr]
-            try:
-                ev = json.loads(line)
-            except ValueError:
-                continue
-            if isinstance(ev, dict):
-                ev["_from"] = name
-                self.events.put(ev)
-
-    def poll(self) -> list[Child]:
-        """Children that ended since the last poll."""
-        ended = []
-        for c in self.children.values():
-            if c.returncode is None and c.proc.poll() is not None:
-                c.returncode, c.ended = c.proc.returncode, time.time()
-                ended.append(c)
-        return ended
-
-    def running(self) -> list[Child]:
-        return [c for c in self.children.values() if c.returncode is None and c.proc.poll() is None]
-
-    def stop_all(self, grace_s: float = 5.0) -> None:
-        """SIGTERM (and SIGCONT) everybody still running, then SIGKILL whoever is left after ``grace_s``."""
-        for c in self.running():
-            try:
-                c.proc.send_signal(signal.SIGTERM)
-                c.proc.send_signal(signal.SIGCONT)   # a stopped (frozen) process must wake to exit
-            except ProcessLookupError:
-                pass
-        deadline = time.monotonic() + grace_s
-        for c in self.children.values():
-            left = max(0.0, deadline - time.monotonic())
-            try:
-                c.proc.wait(timeout=left)
-            except subprocess.TimeoutExpired:
-                c.proc.kill()
-                c.proc.wait()
-        self.poll()
-
-    def wait_all(self, timeout_s: float) -> bool:
-        """Wait for every child to end by itself; False if some are still running at the deadline."""
-        deadline = time.monotonic() + timeout_s
-        while self.running():
-            if time.monotonic() >= deadline:
-                return False
-            for c in self.running():
-                try:
-                    c.proc.wait(timeout=0.02)
-                except subprocess.TimeoutExpired:
-                    pass
-            self.poll()
-        self.poll()
-        return True
-
-
 class Progress:
-    """One status line: sim time, real-time factor, vehicles alive."""
+    """A tqdm progress bar of simulated time, with the real-time factor and vehicles alive
+    (updated at most every ``every_s`` wall seconds when the stream is not a terminal)."""
 
     def __init__(self, stream=sys.stderr, every_s: float = 2.0) -> None:
         self.stream = stream
-        self.tty = stream.isatty()
         self.every_s = every_s
-        self.last = 0.0
+        self.bar: Any = None
 
     def show(self, ev: dict, t_max: float, n: int) -> None:
-        now = time.monotonic()
-        if not self.tty and now - self.last < self.every_s:
-            return
-        self.last = now
-        line = (f"t = {ev['t']:7.1f} / {t_max:.0f} s   x{ev.get('rtf', 0):5.1f} real time   "
-                f"alive {len(ev.get('alive', []))}/{n}")
-        if self.tty:
-            self.stream.write("\r" + line)
-        else:
-            self.stream.write(line + "\n")
-        self.stream.flush()
+        from tqdm import tqdm
+        if self.bar is None:
+            tty = self.stream.isatty()
+            self.bar = tqdm(total=round(t_max, 3), unit="s sim", file=self.stream, dynamic_ncols=True,
+                            mininterval=0.2 if tty else self.every_s, leave=True,
+                            bar_format="{l_bar}{bar}| {n:.0f}/{total:.0f} s sim [{elapsed}<{remaining}{postfix}]")
+        self.bar.set_postfix_str(f"x{ev.get('rtf', 0):.1f} real time, alive {len(ev.get('alive', []))}/{n}",
+                                 refresh=False)
+        self.bar.update(max(0.0, min(float(ev["t"]), self.bar.total) - self.bar.n))
 
     def done(self) -> None:
-        if self.tty:
-            self.stream.write("\n")
-            self.stream.flush()
+        if self.bar is not None:
+            self.bar.close()
+            self.bar = None
 
 
 def default_run_dir(scenario, root: Path = Path("runs")) -> Path:
@@ -249,6 +145,7 @@ def launch(scenario, run_dir: Path, *, quiet: bool = False, inherit_signals: boo
         # wait for the router to listen before starting its clients
         deadline = time.monotonic() + 30.0
         listening = False
+        ev: dict | None
         while not listening and time.monotonic() < deadline and not interrupted:
             try:
                 ev = sup.events.get(timeout=0.2)
@@ -323,7 +220,7 @@ def launch(scenario, run_dir: Path, *, quiet: bool = False, inherit_signals: boo
     if not summary and "error" not in status and interrupted_by is None:
         status["error"] = "the world wrote no summary"
     state, reason = outcome(summary, error=status.get("error"), interrupted=interrupted_by)
-    said = {name: folder.last_line(folder.stderr(name)) for name in sup.children if name != "world"}
+    last_words = {name: folder.last_line(folder.stderr(name)) for name in sup.children if name != "world"}
     record.update({
         "status": state,
         "reason": reason,
@@ -333,7 +230,7 @@ def launch(scenario, run_dir: Path, *, quiet: bool = False, inherit_signals: boo
         "exit_times": {name: c.ended for name, c in sup.children.items()},
         "stop_reason": summary.get("stop_reason"),
         "world_exit": (world_end or {}).get("reason"),
-        "deaths": death_lines(summary, exit_codes, said),
+        "deaths": death_lines(summary, exit_codes, last_words),
     })
     if status.get("error"):
         record["error"] = status["error"]
