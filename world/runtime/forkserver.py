@@ -208,8 +208,10 @@ def _warm(scenario_path: str) -> None:
     agent.advance()
 
 
-def _child(req: dict) -> None:
-    """In the forked child: become ``python -m vehicle argv`` and never return."""
+def _child(req: dict, started_fd: int) -> None:
+    """In the forked child: become ``python -m vehicle argv`` and never return. One byte on
+    ``started_fd`` tells the server the child has its own session and files (as ``Popen`` returns
+    only once the child exists on its own)."""
     code = 1
     try:
         os.setsid()
@@ -222,6 +224,8 @@ def _child(req: dict) -> None:
             fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_APPEND, 0o644)
             os.dup2(fd, target)
             os.close(fd)
+        os.write(started_fd, b"1")
+        os.close(started_fd)
         sys.argv = ["python -m vehicle", *req["argv"]]
         from vehicle.__main__ import main
         code = main(list(req["argv"]))
@@ -285,9 +289,14 @@ def serve(scenario_path: str) -> int:
                 continue
             sys.stdout.flush()
             sys.stderr.flush()
+            r, w = os.pipe()
             pid = os.fork()
             if pid == 0:
-                _child(req)
+                os.close(r)
+                _child(req, w)
+            os.close(w)
+            select.select([r], [], [], 10.0)            # until the child is on its own (or died)
+            os.close(r)
             children.add(pid)
             _emit(event="spawned", name=name, pid=pid)
     return 0
