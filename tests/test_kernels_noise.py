@@ -77,4 +77,4 @@ def test_measure_kernel_equals_reference_bit_for_bit():
         x = g.normal(0, 3, 12)
         n = g.normal(0, 1, 12) * g.choice([1.0, 50.0])
         n[g.random(12) < 0.2] = np.nan
-        np.testing.assert_array_equal(measure(x, n), _run("numpy", lambda: measure(x, n)))
+        np.testing.assert_array_equal(measure(x, n), _run("numpy", lambda x=x, n=n: measure(x, n)))

@@ -76,7 +76,7 @@ def test_rk4_kernel_equals_reference(substeps):
     for params in PARAMS:
         x, u = random_states(g, 64)
         x[:, 10] = np.clip(x[:, 10], -1.2, 1.2)
-        f_ref = lambda xx, uu: derivative_reference(xx, uu, params)
+        f_ref = lambda xx, uu, params=params: derivative_reference(xx, uu, params)  # noqa: E731
         for k in range(8):                                         # one state at a time
             a = rk4_step(params.rhs, x[k], u[k, :3], 0.2, substeps)
             assert a.shape == (12,)

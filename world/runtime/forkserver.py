@@ -62,7 +62,7 @@ class ForkedProc:
         deadline = None if timeout is None else time.monotonic() + timeout
         while self.poll() is None:
             if deadline is not None and time.monotonic() >= deadline:
-                raise subprocess.TimeoutExpired(f"forked pid {self.pid}", timeout)
+                raise subprocess.TimeoutExpired(f"forked pid {self.pid}", timeout or 0.0)
             if not self._server.alive() and self.poll() is None:
                 # the server is gone and cannot report: fall back to asking the kernel
                 try:
