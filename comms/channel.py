@@ -28,6 +28,7 @@ from typing import NamedTuple
 from config.fields import param
 from config.seeding import rng
 
+MACS = ("broadcast", "tdma", "poll", "event")
 DRAWS_PER_CALL = 3  # [chain step / Bernoulli loss, unused-or-loss, jitter]
 _EPS_T = 1e-9       # tolerance on schedule comparisons (sums of float time steps)
 
@@ -44,6 +45,23 @@ class ChannelParams:
     jitter_s: float = param(0.2, "s", "design", "uniform extra delay in [0, jitter_s]")
     range_m: float = param(1500.0, "m", "design", "messages beyond this distance are dropped")
     min_interval_s: float = param(4.0, "s", "design", "per-sender minimum interval between estimate broadcasts")
+    # -- the physical medium (issue 12; comms/acoustic). Unused with modem = "ideal". ------------
+    modem: str = param("ideal", "-", "issue 12; comms/acoustic/modems.py",
+                       'modem preset: "ideal" (delay_s + jitter_s, no airtime: the original link), '
+                       '"fsk80", "psk1000", "psk5000"')
+    mac: str = param("broadcast", "-", "issue 12",
+                     'medium access: "broadcast" (periodic, min_interval_s), "tdma", "poll", "event"')
+    sound_speed_mps: float = param(1500.0, "m/s", "ns-3 UanPropModelThorp, UnetStack, muNet",
+                                   "speed of sound: propagation delay = range / c")
+    interference_range_m: float = param(3000.0, "m", "design (UnetStack: 2000 m comm / 3000 m interference)",
+                                        "frames from senders within this range of a receiver collide there")
+    spreading_k: float = param(1.5, "-", "ns-3 UanPropModelThorp SpreadCoef", "geometric spreading exponent k")
+    wind_mps: float = param(1.0, "m/s", "ns-3 UanNoiseModelDefault Wind", "wind speed of the ambient-noise model")
+    shipping: float = param(0.0, "-", "ns-3 UanNoiseModelDefault Shipping", "shipping activity 0..1 of the noise model")
+    per_model: str = param("ber", "-", "ns-3 UanPhyPerCommonModes / UanPhyPerGenDefault",
+                           '"ber": PER = 1 - (1 - BER)^bits; "threshold": lost below snr_threshold_db')
+    snr_threshold_db: float = param(8.0, "dB", "ns-3 UanPhyPerGenDefault Threshold",
+                                    'SNR below which a frame is lost (per_model = "threshold")')
 
     def __post_init__(self) -> None:
         for name in ("loss_prob", "burst_length", "delay_s", "jitter_s", "range_m", "min_interval_s"):
@@ -64,6 +82,30 @@ class ChannelParams:
                 raise ValueError(f"{name} must be >= 0, got {getattr(self, name)!r}")
         if self.range_m <= 0.0:
             raise ValueError(f"range_m must be > 0, got {self.range_m!r}")
+        from comms.acoustic.modems import PRESETS
+        if self.modem not in PRESETS:
+            raise ValueError(f"modem must be one of {sorted(PRESETS)}, got {self.modem!r}")
+        if self.mac not in MACS:
+            raise ValueError(f"mac must be one of {list(MACS)}, got {self.mac!r}")
+        if self.per_model not in ("ber", "threshold"):
+            raise ValueError(f'per_model must be "ber" or "threshold", got {self.per_model!r}')
+        for name in ("sound_speed_mps", "interference_range_m", "spreading_k", "wind_mps", "shipping",
+                     "snr_threshold_db"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                raise ValueError(f"{name} must be a finite number, got {v!r}")
+        if self.sound_speed_mps <= 0:
+            raise ValueError(f"sound_speed_mps must be > 0, got {self.sound_speed_mps!r}")
+        if self.interference_range_m < self.range_m:
+            raise ValueError(f"interference_range_m ({self.interference_range_m}) must be >= range_m "
+                             f"({self.range_m}): a sender heard is a sender that interferes")
+        if self.spreading_k < 0 or self.wind_mps < 0 or not 0.0 <= self.shipping <= 1.0:
+            raise ValueError("spreading_k and wind_mps must be >= 0 and shipping in [0, 1]")
+
+    @property
+    def physical(self) -> bool:
+        """True when a physical acoustic modem (not "ideal") carries the peer traffic."""
+        return self.modem != "ideal"
 
     @property
     def gilbert_elliott(self) -> bool:
@@ -119,6 +161,19 @@ class Link:
         if lost:
             return Delivery(False, math.inf, why)
         return Delivery(True, float(t_send) + P.delay_s + P.jitter_s * float(u_jit), "ok")
+
+
+    def loss_step(self) -> str | None:
+        """The loss overlay alone, for the physical medium (comms/acoustic/medium.py): draws
+        :data:`DRAWS_PER_CALL` uniforms like :meth:`transmit`, steps the Gilbert-Elliott chain once,
+        and returns ``"loss"`` / ``"burst"`` when this frame is lost by the overlay, else None."""
+        u_chain, u_loss, _ = self._rng.random(DRAWS_PER_CALL)
+        self.calls += 1
+        P = self.params
+        if P.gilbert_elliott:
+            self._bad = (u_chain >= self._r) if self._bad else (u_chain < self._p)
+            return "burst" if self._bad else None
+        return "loss" if u_loss < P.loss_prob else None
 
 
 class SendSchedule:
