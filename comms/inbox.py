@@ -11,11 +11,11 @@ from __future__ import annotations
 from collections import Counter
 
 from comms import keys
-from comms.messages import MessageError, decode
+from comms.messages import PEER_TYPES, MessageError, decode
 
 # the message type each key family must carry, and whether the key's vehicle id must match a field
 _FAMILY = {
-    "estimate": ("estimate", "sender"),
+    "estimate": (PEER_TYPES, "sender"),      # Estimate (ideal modem) or Frame (acoustic modems)
     "truth": ("truth", "sender"),
     "ack": ("ack", "sender"),
     "telemetry": ("telemetry", "sender"),

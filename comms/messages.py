@@ -41,6 +41,7 @@ MAX_OBSTACLES = 256
 MAX_TELEMETRY_FIELDS = 64
 MAX_TELEMETRY_KEY = 64
 MAX_STATUS = 32
+MAX_FRAME_PAYLOAD = 2048
 COV_SYMMETRY_RTOL = 1e-6
 COV_SYMMETRY_ATOL = 1e-9
 REASONS = frozenset({"malformed", "version", "schema", "nonfinite", "oversize", "auth", "type"})
@@ -216,6 +217,23 @@ class _Str:
 
 
 @dataclasses.dataclass(frozen=True)
+class _Bytes:
+    max_len: int
+
+    def __call__(self, v: Any, name: str, strict: bool) -> bytes:
+        if strict:
+            if type(v) is not bytes:
+                raise MessageError("schema", f"{name} must be bytes")
+        elif isinstance(v, (bytearray, memoryview)):
+            v = bytes(v)
+        elif not isinstance(v, bytes):
+            raise MessageError("schema", f"{name} must be bytes")
+        if not 0 < len(v) <= self.max_len:
+            raise MessageError("schema", f"{name} must hold 1..{self.max_len} bytes")
+        return v
+
+
+@dataclasses.dataclass(frozen=True)
 class _Bool:
     def __call__(self, v: Any, name: str, strict: bool) -> bool:
         if type(v) is bool or (not strict and isinstance(v, np.bool_)):
@@ -319,6 +337,33 @@ class Estimate(Message):
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
+class Frame(Message):
+    """One acoustic frame a vehicle's modem put on the water (physical modems, issue 12).
+
+    ``payload`` is the frame's bytes (comms/acoustic/payload.py): the only thing the receiver's
+    vehicle may use. ``t`` (send time), ``tx_pos`` (the sender's TRUE x, y, z at transmission) and
+    ``kind`` are medium metadata for the receiver's medium model (propagation, collisions,
+    half-duplex); guidance never reads them. ``seq`` counts every frame of the sender (1, 2, ...):
+    the lockstep protocol's per-sender count, shared with :class:`Estimate`.
+    """
+
+    TYPE: ClassVar[str] = "frame"
+    sender: int
+    seq: int
+    t: float
+    kind: str
+    payload: bytes
+    tx_pos: tuple[float, float, float]
+    SPEC: ClassVar[dict[str, Any]] = {
+        "sender": VID, "seq": _Int(1, MAX_COUNT), "t": TIME, "kind": _Str(16),
+        "payload": _Bytes(MAX_FRAME_PAYLOAD), "tx_pos": _Vec(3),
+    }
+
+
+PEER_TYPES = frozenset({"estimate", "frame"})   # what travels on fleet/estimate/{vid}
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
 class Sensing(Message):
     """Obstacles the world reports to one vehicle at tick ``k`` (dicts of the light schema)."""
 
@@ -386,7 +431,8 @@ class Telemetry(Message):
                                       "fields": _StrFloatMap(MAX_TELEMETRY_FIELDS, MAX_TELEMETRY_KEY)}
 
 
-TYPES: dict[str, type[Message]] = {c.TYPE: c for c in (Estimate, Sensing, Truth, Tick, Ack, Telemetry)}
+TYPES: dict[str, type[Message]] = {c.TYPE: c for c in (Estimate, Frame, Sensing, Truth, Tick, Ack,
+                                                       Telemetry)}
 
 
 # --- encode / decode ---------------------------------------------------------------------------

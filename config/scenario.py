@@ -6,7 +6,9 @@ Format (every section optional except ``[[vehicles]]``; unknown keys are errors)
     [mission]    waypoint = [x, y] (m, NED), depth_m
     [[vehicles]] id, position = [x, y], depth_m, heading_deg, speed
     [[obstacles]] kind = "circle" | "rectangle" | "ellipse" and its fields (see world/obstacles.py)
-    [[faults]]   vehicle, channels = ["x", "y"], start_s, duration_s      (forced sensor fault bursts)
+    [[faults]]   kind = "sensor" (default): vehicle, channels = ["x", "y"], start_s, duration_s
+                 kind = "modem_outage": vehicle, direction = "tx" | "rx" | "both", start_s, duration_s
+                 kind = "partition": groups = [[0, 1], [2, 3]], start_s, duration_s
     [clock] [world] [plant] [measurement_noise] [process_noise] [estimator] [control]
     [guidance] [peers] [channel] [logging] [zenoh]    -> the parameter dataclasses, see SECTIONS
 
@@ -97,20 +99,40 @@ class VehicleSpec:
             raise ValueError("speed must be in [0, 2.5] m/s")
 
 
+FAULT_KINDS = ("sensor", "modem_outage", "partition")
+
+
 @dataclass(frozen=True, kw_only=True)
 class FaultSpec:
-    vehicle: int = param(0, "-", "issue 6", "vehicle whose sensors fault")
+    kind: str = param("sensor", "-", "issues 6, 12",
+                      '"sensor" (forced sensor fault), "modem_outage" (a vehicle\'s modem off), '
+                      '"partition" (two groups cannot hear each other)')
+    vehicle: int = param(0, "-", "issues 6, 12", "vehicle whose sensors fault / whose modem is out")
     channels: tuple[str, ...] = param(("x", "y"), "-", "issue 6",
                                       f"measurement channels forced to the fault state, of {STATE_NAMES}")
-    start_s: float = param(0.0, "s", "issue 6", "start of the fault burst (sim time)")
-    duration_s: float = param(120.0, "s", "issue 6", "length of the fault burst")
+    direction: str = param("both", "-", "issue 12", 'modem_outage: "tx", "rx" or "both"')
+    groups: tuple[tuple[int, ...], ...] = param((), "-", "issue 12",
+                                                "partition: two disjoint lists of vehicle ids")
+    start_s: float = param(0.0, "s", "issue 6", "start of the fault window (sim time)")
+    duration_s: float = param(120.0, "s", "issue 6", "length of the fault window")
 
     def __post_init__(self) -> None:
+        if self.kind not in FAULT_KINDS:
+            raise ValueError(f"kind must be one of {list(FAULT_KINDS)}, got {self.kind!r}")
         bad = [c for c in self.channels if c not in STATE_NAMES]
         if bad:
             raise ValueError(f"unknown channels {bad}; choose from {list(STATE_NAMES)}")
         if not self.duration_s > 0 or not self.start_s >= 0:
             raise ValueError("start_s must be >= 0 and duration_s > 0")
+        if self.direction not in ("tx", "rx", "both"):
+            raise ValueError(f'direction must be "tx", "rx" or "both", got {self.direction!r}')
+        if self.kind == "partition":
+            groups = tuple(tuple(int(v) for v in g) for g in self.groups)
+            if len(groups) != 2 or not all(groups) or set(groups[0]) & set(groups[1]):
+                raise ValueError("a partition needs groups = [[ids...], [ids...]]: two non-empty, disjoint lists")
+            object.__setattr__(self, "groups", groups)
+        elif self.groups:
+            raise ValueError("groups is only for kind = \"partition\"")
 
     @property
     def channel_indices(self) -> tuple[int, ...]:
@@ -218,8 +240,22 @@ def parse_scenario(doc: dict, *, file: str = "<scenario>") -> Scenario:
     faults = tuple(build(FaultSpec, t, file=file, where=f"faults[{i}]")
                    for i, t in enumerate(_array_of_tables(doc, "faults", file)))
     for i, f in enumerate(faults):
-        if f.vehicle not in ids:
+        if f.kind == "partition":
+            unknown = sorted(set(f.groups[0] + f.groups[1]) - set(ids))
+            if unknown:
+                raise ConfigError(file, f"faults[{i}].groups", f"no vehicles with ids {unknown}")
+        elif f.vehicle not in ids:
             raise ConfigError(file, f"faults[{i}].vehicle", f"no vehicle with id {f.vehicle}")
+    # a physical modem's receptions are decided on the sample grid (PLAN decision 1)
+    ch, clock, T = blocks["channel"], blocks["clock"], blocks["guidance"].T
+    if ch.modem != "ideal":
+        if abs(clock.tick_s - T) > 1e-9 * max(1.0, T):
+            raise ConfigError(file, "clock.tick_s",
+                              f"modem = {ch.modem!r} needs [clock] tick_s = guidance.T ({T} s), got "
+                              f"{clock.tick_s} s: a reception is decided at the first tick boundary "
+                              f"after it ends, so a longer tick adds latency")
+        if max(ids) > 255:
+            raise ConfigError(file, "vehicles", "the acoustic payload carries vehicle ids 0..255")
 
     # geometric sanity: nothing may start inside an obstacle, the way-point must be free
     wp = np.asarray(mission.waypoint, float)

@@ -12,6 +12,15 @@ Per sample of period T (all in simulation time):
   3. guidance on the estimate: force (eq. 2), conditioning (Table 3) -> command c
   4. autopilot (eqs. 41-45) -> actuators; broadcast an estimate if the modem is free
   5. plant RK4 over T with process noise; SP-UKF predict with the same actuator values
+
+Two transports for peer traffic, chosen by ``[channel] modem``:
+- ``ideal`` (default, the original model): :class:`Estimate` messages through one
+  :class:`comms.channel.Link` per peer (loss, fixed delay + jitter, range), decided on hearing;
+- a physical modem (``fsk80``, ``psk1000``, ``psk5000``): :class:`Frame` messages carrying the
+  fixed-point acoustic payload (comms/acoustic/payload.py) plus medium metadata; the vehicle's
+  :class:`comms.acoustic.medium.ModemRx` decides each reception at the first sample at or after
+  its end (propagation, airtime, half-duplex, collisions, SNR, overlays, faults) and the peer
+  table gets the QUANTIZED values of the payload. Needs ``clock.tick_s == guidance.T``.
 """
 from __future__ import annotations
 
@@ -21,8 +30,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from comms.acoustic import payload as acoustic_payload
+from comms.acoustic.medium import CommsFaults, Medium, ModemRx, Reception
+from comms.channel import Delivery as LinkDelivery
 from comms.channel import Link, SendSchedule
-from comms.messages import Estimate
+from comms.messages import Estimate, Frame
 from config.seeding import rng
 from vehicle import state as S
 from vehicle.control import ControllerState, autopilot
@@ -80,6 +92,13 @@ class VehicleAgent:
         ratio = clock.tick_s / self.T
         if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
             raise ValueError(f"clock.tick_s ({clock.tick_s}) must be a whole multiple of guidance.T ({self.T})")
+        channel = scenario.channel
+        self.acoustic = channel.modem != "ideal"
+        if self.acoustic and round(ratio) != 1:
+            raise ValueError(f"modem {channel.modem!r} needs clock.tick_s == guidance.T ({self.T} s), "
+                             f"got tick_s = {clock.tick_s} s (receptions are decided on tick boundaries)")
+        if channel.mac != "broadcast":
+            raise ValueError(f"mac {channel.mac!r} is not available here (only 'broadcast')")
         self.samples_per_tick = int(round(ratio))
         self.plant_substeps = max(1, int(round(self.T / clock.plant_dt_s)))   # plant RK4 steps per sample
         self.log = log or (lambda kind, **f: None)
@@ -87,13 +106,20 @@ class VehicleAgent:
         self.x = initial_state(spec)
         self.noise = GaussMarkovBank(scenario.measurement_noise, rng(seed, "vehicle", vid, "measurement"), self.T)
         for f in scenario.faults:
-            if f.vehicle == vid:
+            if getattr(f, "kind", "sensor") == "sensor" and f.vehicle == vid:
                 self.noise.force_fault(f.channel_indices, f.start_s, f.start_s + f.duration_s)
+        self.faults = CommsFaults.from_specs(scenario.faults)
+        self._comms_faults = bool(self.faults.outages or self.faults.partitions)
         self.proc = ProcessNoise(scenario.process_noise, rng(seed, "vehicle", vid, "process"), self.T)
         self.ukf = SPUKF(scenario.estimator, self.plant, self.x.copy(), dt=self.T)
         self.peers = PeerTable(vid, scenario.peers)
         self.links = {j: Link(scenario.channel, seed, j, vid) for j in scenario.ids if j != vid}
         self.schedule = SendSchedule(scenario.channel.min_interval_s)
+        self.modem: ModemRx | None = None
+        if self.acoustic:
+            self.modem = ModemRx(Medium(channel), seed, vid, self.links, self.faults)
+        self.peer_seq: dict[int, int] = {}          # last full seq decoded per peer (acoustic)
+        self.peer_intent: dict[int, dict | None] = {}   # last intent block per peer (acoustic)
         self.ctrl = ControllerState()
         self.u_act = np.zeros(S.N_INPUTS)
         self.obstacles: list = []
@@ -120,25 +146,83 @@ class VehicleAgent:
             if peer not in alive:
                 self.forget_peer(peer)
 
-    def hear(self, msg: Estimate) -> None:
-        """A peer's estimate message reached this vehicle's modem (the transport delivered it).
+    def _count(self, key: str) -> None:
+        self.counts[key] = self.counts.get(key, 0) + 1
+
+    def hear(self, msg: Estimate | Frame) -> None:
+        """A peer's message reached this vehicle's modem (the transport delivered it).
 
         The channel model decides, from this link's own random stream, whether the acoustic medium
         lost it and when it arrives. Must be called in (sender, seq) order within a tick."""
+        if isinstance(msg, Frame):
+            self._hear_frame(msg)
+            return
         link = self.links.get(msg.sender)
         self.counts["rx"] += 1
         if link is None:
             return
         d = link.transmit(msg.seq, msg.t, np.asarray(msg.tx_pos, float), self.x[S.X:S.Z])
-        self.counts["rx_" + d.reason if d.reason != "ok" else "rx_delivered"] += 1
+        if self._comms_faults and d.delivered:
+            if self.faults.partitioned(msg.sender, self.id, msg.t):
+                d = LinkDelivery(False, math.inf, "partition")
+            elif self.faults.rx_out(self.id, d.t_arrive, d.t_arrive):
+                d = LinkDelivery(False, math.inf, "outage")
+        self._count("rx_" + d.reason if d.reason != "ok" else "rx_delivered")
         self.log("rx", t=self.t, sender=msg.sender, seq=msg.seq, t_send=msg.t, delivered=d.delivered,
                  t_arrive=d.t_arrive, reason=d.reason)
         if d.delivered:
             heapq.heappush(self.pending, Delivery(d.t_arrive, msg.sender, msg.seq, msg))
 
+    def _hear_frame(self, msg: Frame) -> None:
+        """An acoustic frame some peer put on the water: the modem decides it when it has ended."""
+        self.counts["rx"] += 1
+        if self.modem is None or msg.sender not in self.links:
+            self._count("rx_unexpected")
+            return
+        self.modem.hear(sender=msg.sender, seq=msg.seq, kind=msg.kind, t_send=msg.t,
+                        payload=msg.payload, tx_pos=msg.tx_pos, rx_pos=self.x[S.X:S.Z + 1])
+
+    def _on_reception(self, r: Reception, t: float) -> None:
+        """A decided reception at sample ``t``: count, log, and hand a decoded payload on."""
+        self._count("rx_delivered" if r.delivered else "rx_" + r.reason)
+        self.log("rx", t=t, sender=r.sender, seq=r.seq, t_send=r.t_send, delivered=r.delivered,
+                 t_arrive=r.t_end if r.delivered else math.inf, reason=r.reason, frame=r.kind,
+                 t_start=r.t_start, t_end=r.t_end, d=r.d, snr_db=r.snr_db, nbytes=len(r.payload))
+        if not r.delivered:
+            return
+        try:
+            dec = acoustic_payload.decode(r.payload, t_now=t)
+        except acoustic_payload.PayloadError:
+            self._count("rx_undecodable")
+            return
+        if dec["kind"] == "report":
+            self.on_report(dec, r, t)
+        elif dec["kind"] == "poll":
+            self.on_poll(dec, r, t)
+
+    def on_report(self, dec: dict, r: Reception, t: float) -> None:
+        """A received own-state report (quantized values) updates the peer table."""
+        sender = r.sender
+        if dec["sender"] != sender:
+            self._count("rx_forged")
+            return
+        seq = acoustic_payload.unwrap_seq(dec["seq16"], self.peer_seq.get(sender))
+        state, cov = acoustic_payload.peer_state_cov(dec)
+        if not self.peers.receive(peer=sender, seq=seq, t_source=dec["t"], state=state, cov=cov, t_now=t):
+            self._count("rx_stale")
+            return
+        self.peer_seq[sender] = seq
+        self.peer_intent[sender] = dec["intent"]
+
+    def on_poll(self, dec: dict, r: Reception, t: float) -> None:
+        """A received poll request (the poll MAC answers it; broadcast ignores it)."""
+        self._count("rx_poll")
+
     def forget_peer(self, peer: int) -> None:
         """The world reports ``peer`` dead: drop its belief and anything still in flight from it."""
         self.peers.forget(peer)
+        if self.modem is not None:
+            self.modem.forget(peer)
         self.pending = [d for d in self.pending if d.sender != peer]
         heapq.heapify(self.pending)
 
@@ -154,6 +238,9 @@ class VehicleAgent:
 
     def _sample(self) -> Estimate | None:
         t = self.t
+        if self.modem is not None:
+            for r in self.modem.decide(t):
+                self._on_reception(r, t)
         while self.pending and self.pending[0].t_arrive <= t + 1e-9:
             d = heapq.heappop(self.pending)
             m = d.msg
@@ -177,25 +264,21 @@ class VehicleAgent:
         self.u_act = np.asarray(u_act, float)
 
         msg = None
-        if self.schedule.due(t):
-            self.schedule.mark(t)
-            self.seq += 1
-            P = self.ukf.P
-            idx = [S.X, S.Y]
-            cov = np.zeros((4, 4))
-            cov[:2, :2] = P[np.ix_(idx, idx)]
-            # velocity covariance from body-velocity and heading covariance (first order)
-            c, s = math.cos(xh[S.PSI]), math.sin(xh[S.PSI])
-            J = np.array([[c, -s, -xh[S.U] * s - xh[S.V] * c], [s, c, xh[S.U] * c - xh[S.V] * s]])
-            jdx = [S.U, S.V, S.PSI]
-            cov[2:, 2:] = J @ P[np.ix_(jdx, jdx)] @ J.T
-            cov = 0.5 * (cov + cov.T)
-            msg = Estimate(sender=self.id, seq=self.seq, t=t, pos=tuple(float(v) for v in xh[S.X:S.PHI]),
-                           vel=(float(vel[0]), float(vel[1])), heading=float(_wrap(xh[S.PSI])),
-                           speed=float(xh[S.U]), cov=tuple(float(v) for v in cov.ravel()),
-                           tx_pos=(float(self.x[S.X]), float(self.x[S.Y])))
-            self.counts["tx"] += 1
-            self.log("tx", t=t, seq=self.seq)
+        if self.schedule.due(t) and not (self.modem is not None and self.modem.busy(t)):
+            if self._comms_faults and self.faults.tx_out(self.id, t):
+                self._count("tx_outage")         # the modem is off: nothing goes on the water
+            elif self.acoustic:
+                msg = self._send_frame(t, xh, vel)
+            else:
+                self.schedule.mark(t)
+                self.seq += 1
+                cov = self._own_cov(xh)
+                msg = Estimate(sender=self.id, seq=self.seq, t=t, pos=tuple(float(v) for v in xh[S.X:S.PHI]),
+                               vel=(float(vel[0]), float(vel[1])), heading=float(_wrap(xh[S.PSI])),
+                               speed=float(xh[S.U]), cov=tuple(float(v) for v in cov.ravel()),
+                               tx_pos=(float(self.x[S.X]), float(self.x[S.Y])))
+                self.counts["tx"] += 1
+                self.log("tx", t=t, seq=self.seq)
 
         if self.k_sample % self.sc.logging.step_every == 0:
             self.log("step", t=t, x=self.x, xhat=xh, Pdiag=np.diag(self.ukf.P), y=y, u=self.u_act,
@@ -214,6 +297,44 @@ class VehicleAgent:
         self.t = self.k_sample * self.T
         return msg
 
+    def _own_cov(self, xh: np.ndarray) -> np.ndarray:
+        """4x4 covariance of the own [x, y, vx, vy] estimate (what a report carries)."""
+        P = self.ukf.P
+        idx = [S.X, S.Y]
+        cov = np.zeros((4, 4))
+        cov[:2, :2] = P[np.ix_(idx, idx)]
+        # velocity covariance from body-velocity and heading covariance (first order)
+        c, s = math.cos(xh[S.PSI]), math.sin(xh[S.PSI])
+        J = np.array([[c, -s, -xh[S.U] * s - xh[S.V] * c], [s, c, xh[S.U] * c - xh[S.V] * s]])
+        jdx = [S.U, S.V, S.PSI]
+        cov[2:, 2:] = J @ P[np.ix_(jdx, jdx)] @ J.T
+        return 0.5 * (cov + cov.T)
+
+    def report_intent(self) -> dict | None:
+        """The intent block of the next report (None: a plain own-state report)."""
+        return None
+
+    def report_payload(self, t: float, xh: np.ndarray, vel: np.ndarray) -> bytes:
+        """The acoustic own-state report of this sample (comms/acoustic/payload.py)."""
+        cov = self._own_cov(xh)
+        return acoustic_payload.encode_report(
+            sender=self.id, seq=self.seq, t=t, pos=(xh[S.X], xh[S.Y], xh[S.Z]), vel=vel,
+            heading=float(xh[S.PSI]), speed=float(xh[S.U]), pos_cov=cov[:2, :2],
+            vel_var=float(np.linalg.eigvalsh(cov[2:, 2:])[-1]), intent=self.report_intent())
+
+    def _send_frame(self, t: float, xh: np.ndarray, vel: np.ndarray, kind: str = "report",
+                    data: bytes | None = None) -> Frame:
+        """Put one frame on the water at ``t``: airtime charged on this modem (half-duplex)."""
+        self.schedule.mark(t)
+        self.seq += 1
+        if data is None:
+            data = self.report_payload(t, xh, vel)
+        air = self.modem.transmit(t, len(data))
+        self.counts["tx"] += 1
+        self.log("tx", t=t, seq=self.seq, frame=kind, nbytes=len(data), airtime=air)
+        return Frame(sender=self.id, seq=self.seq, t=t, kind=kind, payload=data,
+                     tx_pos=(float(self.x[S.X]), float(self.x[S.Y]), float(self.x[S.Z])))
+
     # -- outputs to the shell ---------------------------------------------------------------
     @property
     def truth(self) -> np.ndarray:
@@ -230,6 +351,7 @@ class VehicleAgent:
                 "ukf_repairs": float(getattr(self.ukf, "repairs", 0))}
 
     def finish(self) -> None:
-        self.log("end", t=self.t, x=self.x, counts=self.counts,
+        extra = {"drops": self.modem.drop_counts()} if self.modem is not None else {}
+        self.log("end", t=self.t, x=self.x, counts=self.counts, **extra,
                  ukf_counts=dict(getattr(self.ukf, "counts", {})),
                  peers_dropped=self.peers.dropped)

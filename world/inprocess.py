@@ -11,7 +11,7 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-from comms.messages import decode, encode
+from comms.messages import PEER_TYPES, decode, encode
 from vehicle.agent import VehicleAgent
 from world.core import WorldCore, obstacles_from_sensing
 from world.runlog import LogWriter, vehicle_log_path, world_log_path
@@ -32,7 +32,7 @@ def run_inprocess(scenario, run_dir: Path, *, progress=None, key: bytes | None =
         t0 = time.monotonic()
         while True:
             tick = decode(encode(world.tick(), key), key, expect="tick")
-            heard = sorted((decode(b, key, expect="estimate") for b in in_flight),
+            heard = sorted((decode(b, key, expect=PEER_TYPES) for b in in_flight),
                            key=lambda m: (m.sender, m.seq))
             in_flight = []
             for vid in tick.alive:
