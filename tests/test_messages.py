@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 
 from comms import auth
 from comms.messages import (MAX_BYTES, MAX_COUNT, MAX_OBSTACLES, SCHEMA_VERSION, TYPES, Ack,
-                            Estimate, MessageError, Sensing, Telemetry, Tick, Truth, decode, encode)
+                            Estimate, Frame, MessageError, Sensing, Telemetry, Tick, Truth, decode, encode)
 
 KEY = bytes(range(32))
 
@@ -40,7 +40,19 @@ def samples():
         Ack(sender=2, k=5, sent=3, status="ok"),
         Ack(sender=2, k=6, sent=3, status="error:ukf diverged"),
         Telemetry(sender=4, k=9, t=0.9, fields={"d_min": 3.5, "f_par": -0.2}),
+        Frame(sender=2, seq=4, t=16.0, kind="report", payload=bytes(range(25)),
+              tx_pos=np.array([1.0, 2.0, 10.0])),
     ]
+
+
+def test_frame_payload_must_be_bytes_of_bounded_size():
+    f = dict(sender=2, seq=1, t=0.0, kind="poll", tx_pos=(0.0, 0.0, 0.0))
+    assert Frame(**f, payload=bytearray(b"abc")).payload == b"abc"
+    for bad in (b"", bytes(2049), "abc", [1, 2]):
+        with pytest.raises(MessageError):
+            Frame(**f, payload=bad)
+    body = {**f, "tx_pos": [0.0, 0.0, 0.0], "payload": "not-bytes"}
+    assert reason(raw(SCHEMA_VERSION, "frame", body)) == "schema"
 
 
 def raw(version, type_, body, tag=None, key=None):
