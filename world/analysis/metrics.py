@@ -18,7 +18,9 @@ JSON: NaN and infinities become ``null``). Definitions are in ``docs/report.md``
 - peer beliefs: distance between the position vehicle i believes peer j at and j's true position at
   the same sample time, and the age of information of that belief;
 - comms: per link sender->receiver, messages considered by the receiver's channel model ("rx"
-  records), delivered/sent ratio, latency t_arrive - t_send of the delivered ones (mean, p95).
+  records), delivered/sent ratio, latency t_arrive - t_send of the delivered ones (mean, p95);
+  the medium's load (``medium_stats``): channel utilization (airtime fraction of the run), messages
+  per vehicle-minute, drops by reason, decision lag (sample time - physical end of reception).
 """
 from __future__ import annotations
 
@@ -41,7 +43,8 @@ FORMATION_FINAL_WINDOW_S = 60.0     # "final" formation error: mean over the las
 SIM1_FORMATION_MAX = 0.15           # sim1 outcome: final formation error < 0.15 f (issue 7)
 REGION_CELLS = 3.0                  # "way-point region": within 3 f of the way-point (sec. 6 outcomes)
 CELL_OFFSETS = np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0]])   # sec. 3 square cell
-IX, IY, IPSI, IU = 6, 7, 11, 0      # state indices [u v w p q r x y z phi theta psi]
+IX, IY, IPSI, IU = 6, 7, 11, 0
+DROP_REASONS = ("range", "loss", "burst", "snr", "collision", "half_duplex", "outage", "partition")      # state indices [u v w p q r x y z phi theta psi]
 
 
 # --------------------------------------------------------------------------------------------------
@@ -319,6 +322,48 @@ def link_stats(rx_rows: list[dict]) -> dict:
             "reasons": dict(sorted(reasons.items()))}
 
 
+def union_length(intervals) -> float:
+    """Total length covered by the half-open intervals ``[(a, b), ...]``."""
+    total, end = 0.0, -math.inf
+    for a, b in sorted(intervals):
+        if b <= end:
+            continue
+        total += b - max(a, end)
+        end = b
+    return total
+
+
+def medium_stats(logs: RunLogs, t_end: float) -> dict:
+    """Comms load of a run (issue 12): channel utilization (the fraction of the run during which at
+    least one modem transmits: union of the airtime intervals), each vehicle's own airtime
+    fraction, messages per vehicle-minute, drops by reason, and how long after a reception's
+    physical end the vehicle acted on it (``decision_lag``; at most one sample T by design)."""
+    span = max(float(t_end), 1e-9)
+    tx_iv, per_vehicle, n_tx = [], {}, 0
+    for vid, pl in sorted(logs.vehicles.items()):
+        rows = pl.by_kind.get("tx", [])
+        n_tx += len(rows)
+        iv = [(float(r["t"]), float(r["t"]) + float(r.get("airtime") or 0.0)) for r in rows]
+        tx_iv += iv
+        per_vehicle[str(vid)] = {"frames": len(rows), "airtime_s": sum(b - a for a, b in iv),
+                                 "airtime_fraction": sum(b - a for a, b in iv) / span}
+    drops: Counter = Counter()
+    lag = []
+    for pl in logs.vehicles.values():
+        for r in pl.by_kind.get("rx", []):
+            if not r.get("delivered"):
+                drops[str(r.get("reason"))] += 1
+            elif r.get("t_end") is not None:
+                lag.append(float(r["t"]) - float(r["t_end"]))
+    n_veh = max(len(logs.vehicles), 1)
+    return {"channel_utilization": union_length(tx_iv) / span,
+            "airtime_total_s": sum(b - a for a, b in tx_iv),
+            "messages_per_vehicle_minute": n_tx / (n_veh * span / 60.0),
+            "drops_by_reason": dict(sorted(drops.items())),
+            "decision_lag_mean_s": _nanmean(lag), "decision_lag_max_s": _nanmax(lag),
+            "vehicles": per_vehicle}
+
+
 @dataclass
 class PeerSamples:
     """Flattened peer-belief samples of one observer: one row per (sample, believed peer)."""
@@ -514,7 +559,8 @@ def analyze(run_dir: Path) -> Analysis:
         for snd, rows in sorted(by_sender.items()):
             links[f"{snd}->{vid}"] = link_stats(rows)
     comms = {"overall": link_stats(all_rx), "links": links,
-             "tx": {str(v): len(pl.by_kind.get("tx", [])) for v, pl in sorted(logs.vehicles.items())}}
+             "tx": {str(v): len(pl.by_kind.get("tx", [])) for v, pl in sorted(logs.vehicles.items())},
+             "medium": medium_stats(logs, t_end)}
 
     # -- outcome ---------------------------------------------------------------------------------
     region = REGION_CELLS * f
@@ -554,6 +600,10 @@ def analyze(run_dir: Path) -> Analysis:
         "delivered_ratio": lat["delivered_ratio"], "latency_mean_s": lat["latency_mean_s"],
         "latency_p95_s": lat["latency_p95_s"], "messages_sent": lat["sent"],
         "messages_delivered": lat["delivered"],
+        "channel_utilization": comms["medium"]["channel_utilization"],
+        "messages_per_vehicle_minute": comms["medium"]["messages_per_vehicle_minute"],
+        "decision_lag_max_s": comms["medium"]["decision_lag_max_s"],
+        **{f"drops_{why}": comms["medium"]["drops_by_reason"].get(why, 0) for why in DROP_REASONS},
         "wall_s": record.get("wall_s"),
     }
     metrics = {

@@ -8,6 +8,7 @@ Figures (matplotlib, Agg backend; chart view: east on the horizontal axis, north
 - ``estimation.png`` own position error vs its 2-sigma bound 2 sqrt(Pxx + Pyy), heading error vs +-2 sigma
 - ``peers.png``      peer-position belief error and age of information over time
 - ``comms.png``      per-link timeline of messages (delivered / dropped by reason) and latency
+- ``frames.png``     frames on a time axis per vehicle: airtime bars, collisions visible (issue 12)
 """
 from __future__ import annotations
 
@@ -24,7 +25,14 @@ REASON_STYLE = {   # rx reason -> (marker, colour, label)
     "loss": ("x", "tab:red", "lost (random)"),
     "burst": ("x", "tab:orange", "lost (burst)"),
     "range": ("|", "tab:purple", "out of range"),
+    "collision": ("x", "crimson", "collision"),
+    "half_duplex": ("x", "darkorange", "half-duplex"),
+    "snr": ("v", "tab:brown", "SNR"),
+    "outage": ("s", "tab:gray", "modem outage"),
+    "partition": ("s", "black", "partition"),
 }
+FRAME_COLORS = {"ok": "tab:green", "collision": "crimson", "half_duplex": "darkorange"}
+FRAMES_ZOOM_S = 60.0     # the frame timeline's zoomed panel: the first minute
 
 
 def _plt():
@@ -245,6 +253,67 @@ def fig_comms(a: Analysis, path: Path) -> Path:
     return _save(fig, path)
 
 
+def _frame_rows(a: Analysis):
+    """Per vehicle: its transmissions (t, airtime, outcome over its receivers) and its receptions
+    (t_start, t_end, reason)."""
+    outcome: dict[tuple[int, int], set] = {}
+    rx_by: dict[int, list] = {}
+    for vid, pl in a.logs.vehicles.items():
+        for r in pl.by_kind.get("rx", []):
+            outcome.setdefault((int(r["sender"]), int(r["seq"])), set()).add(str(r.get("reason")))
+            if r.get("t_start") is not None:
+                rx_by.setdefault(vid, []).append((float(r["t_start"]), float(r["t_end"]), str(r["reason"])))
+    tx_by = {}
+    for vid, pl in a.logs.vehicles.items():
+        rows = []
+        for r in pl.by_kind.get("tx", []):
+            got = outcome.get((vid, int(r["seq"])), set())
+            why = "collision" if "collision" in got else "half_duplex" if "half_duplex" in got else \
+                "ok" if got == {"ok"} else "other"
+            rows.append((float(r["t"]), float(r.get("airtime") or 0.0), why))
+        tx_by[vid] = rows
+    return tx_by, rx_by
+
+
+def fig_frames(a: Analysis, path: Path) -> Path:
+    """Frames on a time axis per vehicle: its transmissions as airtime bars (coloured by what its
+    receivers made of them) and, below, what it received (reception intervals by outcome). Two
+    frames that overlap at a receiver show as two red bars on its reception lane."""
+    plt = _plt()
+    tx_by, rx_by = _frame_rows(a)
+    ids = sorted(a.logs.vehicles)
+    span = float(a.truth.t[-1]) if len(a.truth.t) else 1.0
+    fig, axes = plt.subplots(2, 1, figsize=(11, 1.6 + 1.1 * len(ids) * 2), layout="constrained")
+    for ax, (lo, hi) in zip(axes, ((0.0, span), (0.0, min(span, FRAMES_ZOOM_S)))):
+        w_min = 0.002 * (hi - lo)
+        for i, vid in enumerate(ids):
+            y = 2 * (len(ids) - 1 - i)
+            for why in ("ok", "collision", "half_duplex", "other"):
+                bars = [(t, max(air, w_min)) for t, air, w in tx_by.get(vid, []) if w == why]
+                if bars:
+                    ax.broken_barh(bars, (y + 1.05, 0.7), color=FRAME_COLORS.get(why, "tab:gray"))
+            for why in sorted({r for _, _, r in rx_by.get(vid, [])}):
+                bars = [(t0, max(t1 - t0, w_min)) for t0, t1, r in rx_by[vid] if r == why]
+                ax.broken_barh(bars, (y + 0.15, 0.7), color=FRAME_COLORS.get(why, REASON_STYLE.get(
+                    why, ("", "tab:gray", ""))[1]), alpha=0.8)
+        ax.set_yticks([2 * (len(ids) - 1 - i) + off for i in range(len(ids)) for off in (1.4, 0.5)],
+                      [f"{vid} {lane}" for vid in ids for lane in ("tx", "rx")], fontsize=7)
+        ax.set_xlim(lo, hi)
+        ax.grid(True, axis="x", alpha=0.3)
+    axes[1].set_xlabel("time (s)")
+    med = a.metrics["comms"].get("medium", {})
+    util = med.get("channel_utilization")
+    axes[0].set_title(_title(a, "frames on the water" + (f" (channel utilization {util:.0%})"
+                                                          if util is not None else "")))
+    axes[1].set_title(f"first {min(span, FRAMES_ZOOM_S):.0f} s", fontsize=9)
+    from matplotlib.patches import Patch
+    handles = [Patch(color=c, label=lab) for c, lab in (
+        ("tab:green", "delivered"), ("crimson", "collision"), ("darkorange", "half-duplex"),
+        ("tab:gray", "other loss / mixed"))]
+    axes[0].legend(handles=handles, loc="upper right", fontsize=7, ncol=4)
+    return _save(fig, path)
+
+
 FIGURES = {   # file name -> (builder, caption)
     "paths.png": (fig_paths, "True paths over the obstacle map (east right, north up, metres)."),
     "speeds.png": (fig_speeds, "True surge speed (solid) and commanded speed (dotted)."),
@@ -252,6 +321,9 @@ FIGURES = {   # file name -> (builder, caption)
     "estimation.png": (fig_estimation, "Own-state estimation error with its 2-sigma band."),
     "peers.png": (fig_peers, "Peer-position belief error and age of information."),
     "comms.png": (fig_comms, "Messages per link by outcome, and latency of the delivered ones."),
+    "frames.png": (fig_frames, "Frames on a time axis per vehicle: airtime bars of what it sent "
+                               "(colour: what its receivers made of them) and of what it received "
+                               "(colour: outcome); collisions show as overlapping red bars."),
 }
 
 
@@ -292,6 +364,10 @@ def report_markdown(m: dict, figures: list[str]) -> str:
         ("age of information mean / max", f"{_fmt(s['aoi_mean_s'], 's')} / {_fmt(s['aoi_max_s'], 's')}"),
         ("delivered / sent", f"{_fmt(s['delivered_ratio'])} ({s['messages_delivered']} of {s['messages_sent']})"),
         ("latency mean / p95", f"{_fmt(s['latency_mean_s'], 's')} / {_fmt(s['latency_p95_s'], 's')}"),
+        ("channel utilization (airtime fraction)", _fmt(s.get("channel_utilization"))),
+        ("messages per vehicle-minute", _fmt(s.get("messages_per_vehicle_minute"))),
+        ("drops by reason", ", ".join(f"{k} {v}" for k, v in
+                                      m["comms"].get("medium", {}).get("drops_by_reason", {}).items()) or "none"),
     ]
     lines += [f"| {k} | {v} |" for k, v in rows]
     lines += ["", "## Per vehicle", "",
