@@ -9,6 +9,7 @@ import json
 
 import pytest
 
+from acoustic_util import acoustic_sim1
 from fleet_util import max_difference, trajectories
 from world.runtime.inprocess import run_inprocess
 from world.runtime.launcher import launch
@@ -32,6 +33,25 @@ def test_zenoh_lockstep_equals_inprocess_and_repeats(short_sim1, tmp_path):
     # the vehicles really talked: estimates were received over zenoh and fed to the channel
     summary = json.loads((tmp_path / "zenoh-a" / "summary.json").read_text())
     assert summary["inbox"]["dropped_total"] == 0
+
+
+def test_acoustic_zenoh_lockstep_equals_inprocess(tmp_path):
+    """A physical modem (psk1000, tick = T): frames, collisions and half-duplex losses decided on the
+    receivers' side give the same run over zenoh as in-process, bit for bit."""
+    from world.analysis.rundata import load_run
+    sc = acoustic_sim1(20.0)
+    rec = launch(sc, tmp_path / "zenoh", quiet=True, inherit_signals=False)
+    run_inprocess(sc, tmp_path / "inproc")
+    assert rec["status"] == "completed", rec
+    assert set(rec["exit_codes"].values()) == {0}, rec["exit_codes"]
+    a, c = trajectories(tmp_path / "zenoh"), trajectories(tmp_path / "inproc")
+    assert len(a[0]["t"]) == 100                       # 20 s at tick = T = 0.2 s
+    assert max_difference(a, c) == 0.0
+    rx = [{v: [(r["sender"], r["seq"], r["t"], r["reason"]) for r in pl.by_kind["rx"]]
+           for v, pl in load_run(d).vehicles.items()} for d in (tmp_path / "zenoh", tmp_path / "inproc")]
+    assert rx[0] == rx[1]
+    reasons = {r[3] for rows in rx[0].values() for r in rows}
+    assert {"ok", "collision", "half_duplex"} <= reasons
 
 
 def test_different_seed_gives_a_different_run(short_sim1, tmp_path):

@@ -1,0 +1,102 @@
+"""The physical medium inside the fleet (in-process): timing on the sample grid, reasons, faults,
+quantized payloads, load-time checks."""
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from acoustic_util import acoustic_sim1
+from comms.acoustic import payload as P
+from comms.acoustic.modems import preset
+from config.scenario import FaultSpec, parse_scenario
+from config.schema import ConfigError
+from world.analysis.metrics import analyze
+from world.analysis.rundata import load_run
+from world.runtime.inprocess import run_inprocess
+
+pytestmark = pytest.mark.integration
+C = 1500.0
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory):
+    part = FaultSpec(kind="partition", groups=((0, 2), (1, 3)), start_s=12.0, duration_s=4.0)
+    rx_out = FaultSpec(kind="modem_outage", vehicle=2, direction="rx", start_s=20.0, duration_s=2.0)
+    sc = acoustic_sim1(30.0, faults=(part, rx_out))
+    out = tmp_path_factory.mktemp("acoustic")
+    run_inprocess(sc, out)
+    return sc, out, load_run(out)
+
+
+def test_receptions_are_decided_at_the_first_sample_after_their_physical_end(run):
+    sc, _, logs = run
+    T, air = sc.guidance.T, preset("psk1000").airtime_s(P.frame_bytes("report"))
+    n = 0
+    for pl in logs.vehicles.values():
+        for r in pl.by_kind["rx"]:
+            assert r["t_start"] == pytest.approx(r["t_send"] + r["d"] / C, abs=1e-12)
+            assert r["t_end"] == pytest.approx(r["t_start"] + air, abs=1e-12)
+            # the first sample at or after the end, but not before the frame is heard (next tick)
+            first = max(math.ceil(r["t_end"] / T - 1e-9) * T, r["t_send"] + T)
+            assert r["t"] == pytest.approx(first, abs=1e-9)
+            assert r["t"] - r["t_end"] < T                 # no latency beyond the sample grid
+            n += 1
+    assert n > 80
+
+
+def test_reasons_counted_per_link_and_faults_applied(run):
+    sc, out, logs = run
+    seen = {}
+    for vid, pl in logs.vehicles.items():
+        end = pl.last("end")
+        counted = {}
+        for r in pl.by_kind["rx"]:
+            counted.setdefault(f"{r['sender']}->{vid}", {}).setdefault(r["reason"], 0)
+            counted[f"{r['sender']}->{vid}"][r["reason"]] += 1
+            seen.setdefault(r["reason"], []).append((r["sender"], vid, r["t_send"], r["t_start"]))
+        assert end["drops"] == counted
+    assert {"ok", "collision", "half_duplex", "partition", "outage"} <= set(seen)
+    for s, r, t, _ in seen["partition"]:
+        assert 12.0 <= t < 16.0 and ({s, r} in ({0, 1}, {0, 3}, {2, 1}, {2, 3}))
+    for s, r, _, t0 in seen["outage"]:
+        assert r == 2 and 20.0 - 1.0 < t0 < 22.0
+    # vehicles 2 and 3 transmit at the same samples: they collide at 0 and 1 whenever both are heard
+    assert all(s in (2, 3) and r in (0, 1) for s, r, _, _ in seen["collision"])
+    m = analyze(out).metrics
+    med = m["comms"]["medium"]
+    assert med["drops_by_reason"]["collision"] == len(seen["collision"])
+    assert 0.0 < med["channel_utilization"] < 1.0
+    assert med["messages_per_vehicle_minute"] == pytest.approx(
+        sum(len(pl.by_kind["tx"]) for pl in logs.vehicles.values()) / (4 * m["scalars"]["t_end_s"] / 60))
+    assert med["decision_lag_max_s"] < sc.guidance.T
+
+
+def test_peers_get_the_quantized_report(run):
+    _, _, logs = run
+    # vehicle 2 hears vehicle 0; its belief's source time is the quantized send time
+    steps = logs.vehicles[2].by_kind["step"]
+    ages = [a for s in steps for p, a in zip(s["peers"], s["peer_age"]) if p == 0]
+    assert ages and min(ages) >= 0.0
+    rx = [r for r in logs.vehicles[2].by_kind["rx"] if r["sender"] == 0 and r["delivered"]]
+    assert rx and all(r["nbytes"] == P.frame_bytes("report") for r in rx)
+
+
+def test_physical_modem_needs_tick_equal_to_T():
+    sc = acoustic_sim1(10.0)
+    doc = {**sc.to_dict()}
+    doc["clock"] = {**doc["clock"], "tick_s": 1.0}
+    with pytest.raises(ConfigError, match="tick_s = guidance.T"):
+        parse_scenario(doc)
+    doc["channel"] = {**doc["channel"], "modem": "ideal"}
+    parse_scenario(doc)                                   # the ideal modem keeps the 1 s tick
+
+
+def test_comms_fault_specs_are_validated():
+    with pytest.raises(ValueError, match="two non-empty, disjoint"):
+        FaultSpec(kind="partition", groups=((0, 1), (1, 2)))
+    with pytest.raises(ValueError, match="direction"):
+        FaultSpec(kind="modem_outage", direction="up")
+    with pytest.raises(ValueError, match="kind must be"):
+        FaultSpec(kind="sonar")
+    assert FaultSpec().kind == "sensor" and math.isclose(FaultSpec().duration_s, 120.0)
