@@ -121,6 +121,7 @@ class VehicleAgent:
         self.peer_seq: dict[int, int] = {}          # last full seq decoded per peer (acoustic)
         self.peer_intent: dict[int, dict | None] = {}   # last intent block per peer (acoustic)
         self.ctrl = ControllerState()
+        self.cmd = None
         self.u_act = np.zeros(S.N_INPUTS)
         self.obstacles: list = []
         self.waypoint = np.asarray(scenario.mission.waypoint, float)
@@ -260,6 +261,7 @@ class VehicleAgent:
         f, parts = total_force(pos, vel, self.waypoint, self.obstacles, self.peers.positions(),
                                self.sc.guidance)
         cmd = condition(f, xh[S.U], xh[S.PSI], xh[S.R], self.sc.guidance)
+        self.cmd = cmd                        # this sample's command (for an intent block)
         u_act, self.ctrl = autopilot(xh, cmd, self.depth_c, self.ctrl, self.sc.control, self.plant)
         self.u_act = np.asarray(u_act, float)
 
@@ -311,7 +313,8 @@ class VehicleAgent:
         return 0.5 * (cov + cov.T)
 
     def report_intent(self) -> dict | None:
-        """The intent block of the next report (None: a plain own-state report)."""
+        """The intent block of the next report (None: a plain own-state report). The schemes
+        branch fills it from ``self.cmd`` (u_c, psi_c, r_c) and the parking state."""
         return None
 
     def report_payload(self, t: float, xh: np.ndarray, vel: np.ndarray) -> bytes:
