@@ -268,11 +268,12 @@ class VehicleAgent:
         self.u_act = np.asarray(u_act, float)
 
         msg = None
-        if self.schedule.due(t) and not (self.modem is not None and self.modem.busy(t)):
+        kind = self.want_send(t)
+        if kind is not None:
             if self._comms_faults and self.faults.tx_out(self.id, t):
                 self._count("tx_outage")         # the modem is off: nothing goes on the water
             elif self.acoustic:
-                msg = self._send_frame(t, xh, vel)
+                msg = self._send_frame(t, xh, vel, kind)
             else:
                 self.schedule.mark(t)
                 self.seq += 1
@@ -300,6 +301,14 @@ class VehicleAgent:
         self.k_sample += 1
         self.t = self.k_sample * self.T
         return msg
+
+    def want_send(self, t: float) -> str | None:
+        """Medium access, once per sample: the kind of frame to send now, or None. Broadcast (today's
+        MAC): a report when ``min_interval_s`` has passed since the last one and the modem is not
+        still transmitting (comms/acoustic/mac.py replaces this for tdma / poll / event)."""
+        if self.schedule.due(t) and not (self.modem is not None and self.modem.busy(t)):
+            return "report"
+        return None
 
     def _own_cov(self, xh: np.ndarray) -> np.ndarray:
         """4x4 covariance of the own [x, y, vx, vy] estimate (what a report carries)."""
@@ -333,6 +342,8 @@ class VehicleAgent:
         self.schedule.mark(t)
         self.seq += 1
         if data is None:
+            if kind != "report":
+                raise ValueError(f"a {kind!r} frame needs its payload")
             data = self.report_payload(t, xh, vel)
         air = self.modem.transmit(t, len(data))
         self.counts["tx"] += 1
