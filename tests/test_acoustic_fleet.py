@@ -100,3 +100,26 @@ def test_comms_fault_specs_are_validated():
     with pytest.raises(ValueError, match="kind must be"):
         FaultSpec(kind="sonar")
     assert FaultSpec().kind == "sensor" and math.isclose(FaultSpec().duration_s, 120.0)
+
+
+def test_comms_faults_also_act_on_the_ideal_modem(tmp_path):
+    import dataclasses
+
+    from config.scenario import builtin_scenario, load_scenario
+    sc = load_scenario(builtin_scenario("sim1")).replace_block("world", t_max_s=20.0)
+    sc = dataclasses.replace(sc, faults=(
+        FaultSpec(kind="partition", groups=((0, 1), (2, 3)), start_s=0.0, duration_s=10.0),
+        FaultSpec(kind="modem_outage", vehicle=3, direction="tx", start_s=0.0, duration_s=20.0)))
+    run_inprocess(sc, tmp_path)
+    logs = load_run(tmp_path)
+    assert logs.vehicles[3].last("end")["counts"]["tx"] == 0          # vehicle 3 never sent
+    assert all(r["sender"] != 3 for pl in logs.vehicles.values() for r in pl.by_kind.get("rx", []))
+    for vid, pl in logs.vehicles.items():
+        for r in pl.by_kind["rx"]:
+            across = ({r["sender"], vid} & {0, 1}) and ({r["sender"], vid} & {2, 3})
+            if across and r["t_send"] < 10.0:
+                assert r["reason"] == "partition"
+            else:
+                assert r["reason"] == "ok"
+    assert any(r["reason"] == "partition" for r in logs.vehicles[2].by_kind["rx"])
+    assert any(r["reason"] == "ok" and r["sender"] == 0 for r in logs.vehicles[2].by_kind["rx"])
