@@ -5,8 +5,8 @@ from __future__ import annotations
 import math
 
 import pytest
-
 from acoustic_util import acoustic_sim1
+
 from comms.acoustic import payload as P
 from comms.acoustic.modems import preset
 from config.scenario import FaultSpec, parse_scenario

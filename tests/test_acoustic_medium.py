@@ -2,13 +2,21 @@
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
 
 import pytest
 
 from comms.acoustic import payload as P
-from comms.acoustic.medium import (CommsFaults, Medium, ModemRx, band_noise_db, noise_psd_db,
-                                   thorp_db_per_km, transmission_loss_db)
+from comms.acoustic.medium import (
+    CommsFaults,
+    Medium,
+    ModemRx,
+    band_noise_db,
+    noise_psd_db,
+    thorp_db_per_km,
+    transmission_loss_db,
+)
 from comms.acoustic.modems import PRESETS, preset
 from comms.channel import ChannelParams, Link
 
@@ -139,8 +147,8 @@ def test_snr_loss_grows_with_range():
     ds = [500.0 * 1.25 ** i for i in range(20)]                       # 0.5 .. 35 km
     snr = [m.snr_db(d) for d in ds]
     per = [m.per(s, 25) for s in snr]
-    assert all(a > b for a, b in zip(snr, snr[1:]))                   # SNR falls with range
-    assert all(a <= b for a, b in zip(per, per[1:]))                  # PER never falls
+    assert all(a > b for a, b in itertools.pairwise(snr))                   # SNR falls with range
+    assert all(a <= b for a, b in itertools.pairwise(per))                  # PER never falls
     assert per[0] < 1e-12 and per[-1] > 1 - 1e-9
     mt = Medium(ChannelParams(modem="fsk80", per_model="threshold", range_m=1e5, interference_range_m=1e5))
     assert mt.per(8.0, 25) == 0.0 and mt.per(7.99, 25) == 1.0

@@ -12,8 +12,8 @@ pytestmark = pytest.mark.unit
 
 
 def report(**kw):
-    base = dict(sender=3, seq=17, t=123.4, pos=(512.345, -77.129, 10.2), vel=(1.2345, -0.5678),
-                heading=-2.5, speed=1.5, pos_cov=[[4.0, 1.0], [1.0, 2.25]], vel_var=0.01)
+    base = {"sender": 3, "seq": 17, "t": 123.4, "pos": (512.345, -77.129, 10.2), "vel": (1.2345, -0.5678),
+            "heading": -2.5, "speed": 1.5, "pos_cov": [[4.0, 1.0], [1.0, 2.25]], "vel_var": 0.01}
     base.update(kw)
     return base
 

@@ -156,7 +156,7 @@ class CommsFaults:
     partitions: tuple = ()
 
     @classmethod
-    def from_specs(cls, specs) -> "CommsFaults":
+    def from_specs(cls, specs) -> CommsFaults:
         out, parts = [], []
         for f in specs:
             kind = getattr(f, "kind", "sensor")
@@ -231,7 +231,7 @@ class ModemRx:
         self.vid = vid
         self.faults = faults or CommsFaults()
         self.overlay = overlay_links
-        self._rng = {}
+        self._rng: dict[int, np.random.Generator] = {}
         self._seed = seed
         self.air: list[Heard] = []            # heard frames still relevant for interference
         self.pending: list[Heard] = []        # undecided receptions

@@ -89,7 +89,7 @@ def _i24(v: float) -> bytes:
 def _ang(a: float) -> int:
     if not math.isfinite(a):
         raise PayloadError("non-finite angle")
-    return int(round((a % (2 * math.pi)) / (2 * math.pi) * ANG_CODES)) % ANG_CODES
+    return round((a % (2 * math.pi)) / (2 * math.pi) * ANG_CODES) % ANG_CODES
 
 
 def _ang_value(c: int) -> float:
@@ -126,7 +126,7 @@ def _sender(v: int, name: str = "sender") -> int:
 def _t_code(t: float) -> int:
     if not math.isfinite(t) or t < 0:
         raise PayloadError("t must be finite and >= 0")
-    return int(round(t / T_RES)) % 65536
+    return round(t / T_RES) % 65536
 
 
 def frame_bytes(kind: str, intent: bool = False) -> int:

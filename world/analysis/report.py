@@ -322,9 +322,9 @@ FIGURES = {   # file name -> (builder, caption)
     "estimation.png": (fig_estimation, "Own-state estimation error with its 2-sigma band."),
     "peers.png": (fig_peers, "Peer-position belief error and age of information."),
     "comms.png": (fig_comms, "Messages per link by outcome, and latency of the delivered ones."),
-    "frames.png": (fig_frames, "Frames on a time axis per vehicle: airtime bars of what it sent "
-                               "(colour: what its receivers made of them) and of what it received "
-                               "(colour: outcome); collisions show as overlapping red bars."),
+    "frames.png": (fig_frames, ("Frames on a time axis per vehicle: airtime bars of what it sent "
+                                "(colour: what its receivers made of them) and of what it received "
+                                "(colour: outcome); collisions show as overlapping red bars.")),
 }
 
 
