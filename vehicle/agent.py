@@ -35,6 +35,7 @@ from comms.acoustic.medium import CommsFaults, Medium, ModemRx, Reception
 from comms.channel import Delivery as LinkDelivery
 from comms.channel import Link, SendSchedule
 from comms.messages import Estimate, Frame
+from config.angles import wrap_angle
 from config.seeding import rng
 from vehicle import state as S
 from vehicle.control import ControllerState, autopilot
@@ -61,10 +62,6 @@ def ground_velocity(x: np.ndarray) -> np.ndarray:
     """Horizontal over-ground velocity (NED) from body velocities and heading (level flight)."""
     c, s = math.cos(x[S.PSI]), math.sin(x[S.PSI])
     return np.array([x[S.U] * c - x[S.V] * s, x[S.U] * s + x[S.V] * c])
-
-
-def _wrap(a: float) -> float:
-    return (a + math.pi) % (2 * math.pi) - math.pi
 
 
 @dataclass
@@ -124,6 +121,7 @@ class VehicleAgent:
         self.peer_intent: dict[int, dict | None] = {}   # last intent block per peer (acoustic)
         self.ctrl = ControllerState()
         self.cmd = None
+        self.rotor_state = None  # the guidance rotor's circulation sides (hysteresis), state in/out
         self.u_act = np.zeros(S.N_INPUTS)
         self.obstacles: list = []
         self.waypoint = np.asarray(scenario.mission.waypoint, float)
@@ -261,7 +259,8 @@ class VehicleAgent:
         pos = xh[S.X:S.Z]
         vel = ground_velocity(xh)
         f, parts = total_force(pos, vel, self.waypoint, self.obstacles, self.peers.positions(),
-                               self.sc.guidance)
+                               self.sc.guidance, rotor_state=self.rotor_state)
+        self.rotor_state = parts.rotor_state
         cmd = condition(f, xh[S.U], xh[S.PSI], xh[S.R], self.sc.guidance)
         self.cmd = cmd                        # this sample's command (for an intent block)
         u_act, self.ctrl = autopilot(xh, cmd, self.depth_c, self.ctrl, self.sc.control, self.plant)
@@ -278,8 +277,8 @@ class VehicleAgent:
                 self.schedule.mark(t)
                 self.seq += 1
                 cov = self._own_cov(xh)
-                msg = Estimate(sender=self.id, seq=self.seq, t=t, pos=tuple(float(v) for v in xh[S.X:S.PHI]),
-                               vel=(float(vel[0]), float(vel[1])), heading=float(_wrap(xh[S.PSI])),
+                msg = Estimate(sender=self.id, seq=self.seq, t=t, pos=tuple(float(v) for v in xh[S.X:S.PHI]),  # type: ignore[arg-type]
+                               vel=(float(vel[0]), float(vel[1])), heading=float(wrap_angle(xh[S.PSI])),
                                speed=float(xh[S.U]), cov=tuple(float(v) for v in cov.ravel()),
                                tx_pos=(float(self.x[S.X]), float(self.x[S.Y])))
                 self.counts["tx"] += 1
