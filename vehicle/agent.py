@@ -198,11 +198,16 @@ class VehicleAgent:
             self.log("tx", t=t, seq=self.seq)
 
         if self.k_sample % self.sc.logging.step_every == 0:
+            pids = self.peers.ids()
             self.log("step", t=t, x=self.x, xhat=xh, Pdiag=np.diag(self.ukf.P), y=y, u=self.u_act,
+                     Pxy=float(self.ukf.P[S.X, S.Y]),
                      cmd=(cmd.udot_c, cmd.u_c, cmd.r_c, cmd.psi_c), force=f,
-                     peers=self.peers.ids(), peer_pos=self.peers.positions(),
-                     peer_var=[float(np.trace(self.peers.beliefs[p].cov[:2, :2])) for p in self.peers.ids()],
-                     peer_age=[t - self.peers.beliefs[p].t_source for p in self.peers.ids()],
+                     peers=pids, peer_pos=self.peers.positions(),
+                     peer_var=[float(np.trace(self.peers.beliefs[p].cov[:2, :2])) for p in pids],
+                     # believed position covariance of each peer (xx, xy, yy): the viewer's ellipses
+                     peer_cov=[(float(c[0, 0]), float(c[0, 1]), float(c[1, 1]))
+                               for c in (self.peers.beliefs[p].cov for p in pids)],
+                     peer_age=[t - self.peers.beliefs[p].t_source for p in pids],
                      used=getattr(report, "used", None), gated=getattr(report, "gated", None),
                      nobs=len(self.obstacles))
 
