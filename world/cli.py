@@ -1,7 +1,8 @@
 """The ``auvfleet`` command line.
 
-  auvfleet run SCENARIO [--seed N] [--out DIR] [--inprocess] [--no-report] [--quiet]
+  auvfleet run SCENARIO [--seed N] [--out DIR] [--inprocess] [--no-report] [--quiet] [--live [--port P]]
   auvfleet report RUN_DIR
+  auvfleet view RUN_DIR [--out FILE.html] [--mp4 FILE] [--gif FILE] [--dt S]
   auvfleet sweep EXPERIMENT [--jobs N] [--out DIR]
   auvfleet validate SCENARIO
   auvfleet demo [--out DIR]
@@ -40,11 +41,18 @@ def cmd_run(args) -> int:
     print(f"auvfleet: {scenario.run.name}, seed {scenario.seed}, {len(scenario.vehicles)} vehicles, "
           f"{'in-process' if args.inprocess else 'one process per vehicle over zenoh'} -> {run_dir}",
           file=sys.stderr)
-    if args.inprocess:
-        record = run_inprocess_cli(scenario, run_dir, quiet=args.quiet)
-    else:
+    def runner(sc, rd):
+        if args.inprocess:
+            return run_inprocess_cli(sc, rd, quiet=args.quiet)
         from world.launcher import launch
-        record = launch(scenario, run_dir, quiet=args.quiet)
+        return launch(sc, rd, quiet=args.quiet)
+
+    if args.live:
+        from world.analysis.view.live import live_run
+        record = live_run(scenario, run_dir, runner, port=args.port, hold_s=args.live_hold,
+                          announce=lambda url: print(f"auvfleet: live view at {url}", file=sys.stderr, flush=True))
+    else:
+        record = runner(scenario, run_dir)
     print(f"auvfleet: {record['status']}: {record.get('stop_reason')} after {record['wall_s']:.1f} s wall",
           file=sys.stderr)
     if record.get("error"):
@@ -52,6 +60,7 @@ def cmd_run(args) -> int:
     ok = record["status"] == "completed"
     if ok and not args.no_report:
         _report(run_dir)
+        _view(run_dir)
     if record["status"].startswith("interrupted"):
         return 130
     return 0 if ok else 1
@@ -89,6 +98,39 @@ def _report(run_dir: Path) -> None:
         return
     out = write_report(run_dir)
     print(f"auvfleet: report written to {out}", file=sys.stderr)
+
+
+def _view(run_dir: Path) -> None:
+    from world.analysis.view import write_view
+    out = write_view(run_dir)
+    print(f"auvfleet: replay written to {out} ({out.stat().st_size / 1e6:.2f} MB)", file=sys.stderr)
+
+
+def cmd_view(args) -> int:
+    run_dir = Path(args.run_dir)
+    if not (run_dir / "logs").is_dir():
+        print(f"error: {run_dir}: not a run folder (no logs/)", file=sys.stderr)
+        return 2
+    if not args.dt > 0:
+        print(f"error: --dt must be > 0 (got {args.dt})", file=sys.stderr)
+        return 2
+    from world.analysis.view import write_view
+    if args.mp4 or args.gif:
+        from world.analysis.view.video import VideoError, write_video
+        for path, fmt in ((args.mp4, "mp4"), (args.gif, "gif")):
+            if path:
+                try:
+                    out = write_video(run_dir, Path(path), fmt=fmt, fps=args.fps, speed=args.speed,
+                                      dt=args.dt)
+                except VideoError as exc:
+                    print(f"error: {exc}", file=sys.stderr)
+                    return 2
+                print(f"auvfleet: {fmt} written to {out} ({out.stat().st_size / 1e6:.2f} MB)", file=sys.stderr)
+        if not args.out:
+            return 0
+    out = write_view(run_dir, Path(args.out) if args.out else None, dt=args.dt)
+    print(f"auvfleet: replay written to {out} ({out.stat().st_size / 1e6:.2f} MB)", file=sys.stderr)
+    return 0
 
 
 def cmd_report(args) -> int:
@@ -132,7 +174,21 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--inprocess", action="store_true", help="run every vehicle in this process")
     p.add_argument("--no-report", action="store_true", help="do not write the report at the end")
     p.add_argument("--quiet", action="store_true", help="no progress line")
+    p.add_argument("--live", action="store_true",
+                   help="serve a live view of the run on http://127.0.0.1:PORT/ while it runs")
+    p.add_argument("--port", type=int, default=0, help="--live: loopback port (default: a free one)")
+    p.add_argument("--live-hold", type=float, default=0.0,
+                   help="--live: keep serving this many seconds after the run (the page keeps its data anyway)")
     p.set_defaults(fn=cmd_run)
+    p = sub.add_parser("view", help="write the interactive replay (HTML) or a video of a run")
+    p.add_argument("run_dir")
+    p.add_argument("--out", default=None, help="HTML file (default RUN_DIR/view.html)")
+    p.add_argument("--mp4", default=None, help="write an MP4 video (needs the 'video' extra)")
+    p.add_argument("--gif", default=None, help="write an animated GIF")
+    p.add_argument("--dt", type=float, default=1.0, help="simulated seconds between shown samples")
+    p.add_argument("--fps", type=int, default=15, help="video frames per second")
+    p.add_argument("--speed", type=float, default=20.0, help="video: simulated seconds per video second")
+    p.set_defaults(fn=cmd_view)
     p = sub.add_parser("report", help="write metrics.json and figures of a finished run")
     p.add_argument("run_dir")
     p.set_defaults(fn=cmd_report)

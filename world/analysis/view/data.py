@@ -40,6 +40,15 @@ from world.analysis.view._compat import analyze, obstacle_outline, plain
 VIEW_SCHEMA = 1
 IX, IY, IPSI = 6, 7, 11
 DEFAULT_SOUND_SPEED = 1500.0     # m/s, when the channel settings give none (propagation time only)
+# colours shared by the page and the video (meta.style): vehicles in id order, frames by reason;
+# a reason not listed gets the next colour of EXTRA_COLORS
+PALETTE = ["#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f",
+           "#bcbd22", "#17becf"]
+REASON_COLORS = {"ok": "#2e9d3a", "loss": "#d62728", "burst": "#ff7f0e", "range": "#9467bd",
+                 "collision": "#e6007e", "half_duplex": "#8c564b", "snr": "#1f9fbf",
+                 "outage": "#555555", "partition": "#000000"}
+EXTRA_COLORS = ["#bcbd22", "#17becf", "#7f7f7f", "#aa3377", "#66ccee", "#228833"]
+STYLE = {"palette": PALETTE, "reasons": REASON_COLORS, "extra": EXTRA_COLORS}
 
 
 def _r(v, nd: int = 3):
@@ -156,7 +165,7 @@ def meta_from(a, run_dir: Path, *, dt: float, linger_s: float, live: bool = Fals
                   "t_end": run.get("t_end_s"), "f": ctx.f, "waypoint": [float(v) for v in ctx.waypoint],
                   "arrival_radius": ctx.arrival_radius, "sonar_range": sonar, "channel": ctx.channel,
                   "ids": list(a.truth.ids), "dt": dt, "linger_s": linger_s, "live": live,
-                  "delivered_ratio": m.get("scalars", {}).get("delivered_ratio")})
+                  "delivered_ratio": m.get("scalars", {}).get("delivered_ratio"), "style": STYLE})
 
 
 def obstacle_polys(obstacle_dicts) -> list:

@@ -1,0 +1,415 @@
+"""Live view: the replay page served on a loopback port and fed, while the fleet runs, over
+Server-Sent Events.
+
+Pieces (each usable alone):
+
+- :class:`ViewFeed` turns process records into view events. Its input is the record schema of the
+  run logs (``world.runlog``): ``(source, record)`` with ``source`` ``"world"`` or a vehicle id and
+  ``record`` a dict with a ``kind``; it uses ``step`` and ``rx`` of the vehicles and
+  ``world_start`` / ``world_end`` of the world and ignores the rest. Its output is the view document
+  of :mod:`world.analysis.view.data` piece by piece: ``("meta", {...})``, ``("obstacles", [...])``,
+  ``("sample", {"t", "v": {id: row}, "p": {id: rows}})``, ``("frame", row)``, ``("end", {...})``.
+- Sources: :class:`LogTail` reads the run folder's append-only logs as they grow (the process
+  shells hand their records to the OS once per tick). It reads files only, so it cannot slow, stall
+  or change the fleet: it is the default. :class:`MonitorSource` takes the same records from the
+  zenoh monitor key space ``auvfleet/<run_id>/monitor/**`` (see ARCHITECTURE.md) through a
+  best-effort subscriber whose callback only enqueues.
+- :class:`LiveServer`: ``http.server`` on ``127.0.0.1`` only. ``GET /`` is the page (with
+  ``meta.live = true``), ``GET /events`` the event stream; a client that connects late first gets
+  every event so far, so the page always holds the whole run up to now.
+"""
+from __future__ import annotations
+
+import json
+import math
+import queue
+import threading
+import time
+from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
+from pathlib import Path
+
+import msgpack
+
+from world.analysis.view.data import (IX, IY, _r, _sound_speed, frame_end, obstacle_polys, peer_rows,
+                                      sample_row, STYLE, VIEW_SCHEMA)
+from world.analysis.view.page import render_page
+
+LOOPBACK = "127.0.0.1"
+
+
+def meta_for_scenario(scenario, *, run_id=None, mode=None, dt: float = 1.0, linger_s: float = 2.0) -> dict:
+    """The page header and map facts of a scenario (what the replay reads from the run folder)."""
+    try:
+        from config.schema import resolve_dataclass
+        channel = resolve_dataclass(scenario.channel)
+    except Exception:
+        channel = {}
+    f = float(scenario.guidance.f)
+    return {"schema": VIEW_SCHEMA, "name": scenario.run.name, "seed": scenario.seed, "run_id": run_id,
+            "mode": mode, "status": "running", "stop_reason": None, "t_end": None, "f": f,
+            "waypoint": [float(v) for v in scenario.mission.waypoint],
+            "arrival_radius": float(scenario.world.arrival_radius_m or 3.0 * f),
+            "sonar_range": float(scenario.world.sonar_range_m), "channel": channel,
+            "ids": list(scenario.ids), "dt": dt, "linger_s": linger_s, "live": True,
+            "delivered_ratio": None, "style": STYLE}
+
+
+class ViewFeed:
+    """Process records in, view events out (``emit(event, data)``); the decimation and frame rules
+    are those of :func:`world.analysis.view.data.build_view`, so the live page ends up holding the
+    same document as the replay (frames in arrival order instead of send order)."""
+
+    def __init__(self, emit, *, dt: float = 1.0, sound_speed: float | None = None) -> None:
+        self.emit = emit
+        self.dt = dt
+        self.sound_speed = sound_speed
+        self.last_kept: dict[int, float] = {}
+        self.track: dict[int, tuple[list, list, list]] = {}   # vid -> (t, x, y) of every sample
+        self.pending: list[tuple[int, dict]] = []             # rx records waiting for the tracks
+        self.n_frames = 0
+        self.n_delivered = 0
+        self.world_end: dict | None = None
+
+    def set_channel(self, channel: dict) -> None:
+        self.sound_speed = _sound_speed(channel)
+
+    def _pos(self, vid: int, t: float, final: bool):
+        tr = self.track.get(vid)
+        if not tr or not tr[0]:
+            return None
+        ts, xs, ys = tr
+        if t > ts[-1] + 1e-9:
+            return (xs[-1], ys[-1]) if final else None
+        if t <= ts[0]:
+            return xs[0], ys[0]
+        import bisect
+        i = bisect.bisect_left(ts, t - 1e-9)
+        if abs(ts[i] - t) <= 1e-9:
+            return xs[i], ys[i]
+        w = (t - ts[i - 1]) / (ts[i] - ts[i - 1])
+        return xs[i - 1] + w * (xs[i] - xs[i - 1]), ys[i - 1] + w * (ys[i] - ys[i - 1])
+
+    def _frame(self, rcv: int, r: dict, final: bool) -> bool:
+        """Emit the frame of an rx record if both tracks cover it; False to retry later."""
+        try:
+            snd, t_send = int(r["sender"]), float(r["t_send"])
+        except (KeyError, TypeError, ValueError):
+            return True     # malformed: dropped
+        s = self._pos(snd, t_send, final)
+        q0 = self._pos(rcv, t_send, final)
+        if s is None or q0 is None:
+            return False
+        t_end = frame_end(r, math.hypot(q0[0] - s[0], q0[1] - s[1]), self.sound_speed or 1500.0)
+        q1 = self._pos(rcv, t_end, final)
+        if q1 is None:
+            return False
+        self.n_frames += 1
+        self.n_delivered += int(bool(r.get("delivered")))
+        self.emit("frame", [_r(t_send), _r(t_end), snd, rcv, str(r.get("reason")), int(bool(r.get("delivered"))),
+                            _r(s[0], 2), _r(s[1], 2), _r(q1[0], 2), _r(q1[1], 2)])
+        return True
+
+    def record(self, source, rec: dict) -> None:
+        kind = rec.get("kind")
+        if source == "world":
+            if kind == "world_start" and rec.get("obstacles") is not None:
+                self.emit("obstacles", obstacle_polys([{k: v for k, v in d.items() if k != "id"}
+                                                       for d in rec["obstacles"]]))
+            elif kind == "world_end":
+                self.world_end = rec
+            return
+        try:
+            vid = int(source)
+        except (TypeError, ValueError):
+            return
+        if kind == "step":
+            try:
+                t = float(rec["t"])
+                x = rec["x"]
+                tr = self.track.setdefault(vid, ([], [], []))
+                tr[0].append(t)
+                tr[1].append(float(x[IX]))
+                tr[2].append(float(x[IY]))
+                last = self.last_kept.get(vid)
+                if last is None or t >= last + self.dt - 1e-6:
+                    self.last_kept[vid] = t
+                    pd = rec.get("Pdiag") or [math.nan] * 12
+                    xh = rec.get("xhat") or [math.nan] * 12
+                    self.emit("sample", {"t": round(t, 6), "v": {str(vid): sample_row(x, xh, pd, rec.get("Pxy"))},
+                                         "p": {str(vid): peer_rows(rec)}})
+            except (KeyError, TypeError, ValueError, IndexError):
+                return
+            self.retry()
+        elif kind == "rx":
+            if not self._frame(vid, rec, False):
+                self.pending.append((vid, rec))
+
+    def retry(self, final: bool = False) -> None:
+        if self.pending:
+            self.pending = [(v, r) for v, r in self.pending if not self._frame(v, r, final)]
+
+    def finish(self, status: str | None = None) -> None:
+        """The run is over: emit what waited for tracks, then ``end`` (the page stops listening)."""
+        self.retry(final=True)
+        rec = self.world_end or {}
+        t_end = max((tr[0][-1] for tr in self.track.values() if tr[0]), default=None)
+        self.emit("end", {"status": status or ("completed" if rec else "ended"),
+                          "stop_reason": rec.get("stop_reason"), "t_end": t_end,
+                          "delivered_ratio": (self.n_delivered / self.n_frames) if self.n_frames else None})
+
+
+class LogTail:
+    """Follows the run folder's logs (``logs/world.msgpack``, ``logs/vehicle-N.msgpack``) as they
+    grow and hands every whole record to ``feed.record``. Only reads files."""
+
+    def __init__(self, run_dir: Path, feed: ViewFeed, poll_s: float = 0.2) -> None:
+        self.logs = Path(run_dir) / "logs"
+        self.feed = feed
+        self.poll_s = poll_s
+        self.pos: dict[Path, int] = {}
+        self.unpackers: dict[Path, msgpack.Unpacker] = {}
+        self._stop = threading.Event()
+        self.thread: threading.Thread | None = None
+        self.world_ended = False
+        self.run_info_sent = False
+
+    def poll_once(self) -> int:
+        n = 0
+        if not self.run_info_sent:
+            try:
+                rec = json.loads((self.logs.parent / "run.json").read_text())
+                self.feed.emit("meta", {"run_id": rec.get("run_id"), "mode": rec.get("mode")})
+                self.run_info_sent = True
+            except (OSError, ValueError):
+                pass
+        files = sorted(self.logs.glob("vehicle-*.msgpack")) + sorted(self.logs.glob("world.msgpack"))
+        for p in files:
+            source = "world" if p.stem == "world" else p.stem.split("-", 1)[1]
+            try:
+                with open(p, "rb") as fh:
+                    fh.seek(self.pos.get(p, 0))
+                    data = fh.read()
+            except OSError:
+                continue
+            if not data:
+                continue
+            self.pos[p] = self.pos.get(p, 0) + len(data)
+            up = self.unpackers.setdefault(p, msgpack.Unpacker(raw=False, strict_map_key=False))
+            up.feed(data)
+            try:
+                for rec in up:
+                    if isinstance(rec, dict):
+                        n += 1
+                        if source == "world" and rec.get("kind") == "world_end":
+                            self.world_ended = True
+                        self.feed.record(source, rec)
+            except (msgpack.FormatError, msgpack.StackError, ValueError):
+                self.unpackers[p] = msgpack.Unpacker(raw=False, strict_map_key=False)   # damaged: skip it
+        return n
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            self.poll_once()
+            self._stop.wait(self.poll_s)
+        self.poll_once()
+
+    def start(self) -> "LogTail":
+        self.thread = threading.Thread(target=self._run, name="view-logtail", daemon=True)
+        self.thread.start()
+        return self
+
+    def stop(self) -> None:
+        """Read what is left, then stop (call after the fleet has ended)."""
+        self._stop.set()
+        if self.thread is not None:
+            self.thread.join(timeout=10.0)
+
+
+class MonitorSource:
+    """The same records from zenoh: a subscriber on ``auvfleet/<run_id>/monitor/**``. The callback
+    only decodes and enqueues (never blocks); a thread hands the records to the feed. Payloads are
+    msgpack (or JSON) maps of the log-record schema with the ``vehicle`` id (or ``"world"``) in a
+    ``source`` field or as the last key segment."""
+
+    def __init__(self, session, namespace: str, feed: ViewFeed, maxsize: int = 100000) -> None:
+        self.feed = feed
+        self.q: "queue.Queue[tuple]" = queue.Queue(maxsize=maxsize)
+        self.dropped = 0
+        self.sub = session.declare_subscriber(f"{namespace}/monitor/**", self._cb)
+        self._stop = threading.Event()
+        self.thread = threading.Thread(target=self._run, name="view-monitor", daemon=True)
+        self.thread.start()
+
+    @staticmethod
+    def decode(key: str, payload: bytes):
+        try:
+            rec = msgpack.unpackb(payload, raw=False, strict_map_key=False)
+        except Exception:
+            try:
+                rec = json.loads(payload)
+            except Exception:
+                return None
+        if not isinstance(rec, dict):
+            return None
+        source = rec.get("source", rec.get("vehicle", key.rsplit("/", 1)[-1]))
+        return source, rec
+
+    def _cb(self, sample) -> None:
+        item = self.decode(str(sample.key_expr), bytes(sample.payload.to_bytes()))
+        if item is None:
+            return
+        try:
+            self.q.put_nowait(item)
+        except queue.Full:
+            self.dropped += 1
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            try:
+                source, rec = self.q.get(timeout=0.2)
+            except queue.Empty:
+                continue
+            self.feed.record(source, rec)
+
+    def stop(self) -> None:
+        self._stop.set()
+        self.thread.join(timeout=5.0)
+        try:
+            self.sub.undeclare()
+        except Exception:
+            pass
+
+
+class _Hub:
+    """Every event so far (late clients replay it) and a condition to wait for new ones."""
+
+    def __init__(self) -> None:
+        self.events: list[bytes] = []
+        self.cond = threading.Condition()
+        self.closed = False
+        self.clients: dict[int, int] = {}     # connected stream -> events sent to it
+
+    def emit(self, event: str, data) -> None:
+        line = f"event: {event}\ndata: {json.dumps(data, separators=(',', ':'), allow_nan=False)}\n\n"
+        with self.cond:
+            self.events.append(line.encode())
+            self.cond.notify_all()
+
+    def close(self) -> None:
+        with self.cond:
+            self.closed = True
+            self.cond.notify_all()
+
+
+class LiveServer:
+    """The live page on ``http://127.0.0.1:PORT/`` (``port=0``: a free port) and its event stream."""
+
+    def __init__(self, meta: dict, *, port: int = 0, obstacles: list | None = None) -> None:
+        self.hub = _Hub()
+        self.meta = dict(meta, live=True)
+        self.page = render_page({"meta": self.meta, "obstacles": obstacles or [], "samples": [], "frames": [],
+                                 "series": {"window_s": 30.0}}).encode("utf-8")
+        hub, page = self.hub, self.page
+
+        class Handler(BaseHTTPRequestHandler):
+            def log_message(self, *args) -> None:   # quiet
+                pass
+
+            def do_GET(self) -> None:
+                if self.path in ("/", "/index.html", "/view.html"):
+                    self.send_response(200)
+                    self.send_header("Content-Type", "text/html; charset=utf-8")
+                    self.send_header("Content-Length", str(len(page)))
+                    self.send_header("Cache-Control", "no-store")
+                    self.end_headers()
+                    self.wfile.write(page)
+                elif self.path == "/events":
+                    self.send_response(200)
+                    self.send_header("Content-Type", "text/event-stream")
+                    self.send_header("Cache-Control", "no-store")
+                    self.end_headers()
+                    sent, me = 0, id(self)
+                    with hub.cond:
+                        hub.clients[me] = 0
+                    try:
+                        while True:
+                            with hub.cond:
+                                if sent >= len(hub.events) and not hub.closed:
+                                    hub.cond.wait(timeout=10.0)
+                                batch = hub.events[sent:]
+                                closed = hub.closed
+                            if batch:
+                                self.wfile.write(b"".join(batch))
+                                sent += len(batch)
+                            else:
+                                self.wfile.write(b": keep-alive\n\n")
+                            self.wfile.flush()
+                            with hub.cond:
+                                hub.clients[me] = sent
+                                hub.cond.notify_all()
+                            if closed and sent >= len(hub.events):
+                                return
+                    except (BrokenPipeError, ConnectionResetError, OSError):
+                        return
+                    finally:
+                        with hub.cond:
+                            hub.clients.pop(me, None)
+                            hub.cond.notify_all()
+                else:
+                    self.send_error(404)
+
+        self.httpd = ThreadingHTTPServer((LOOPBACK, port), Handler)
+        self.httpd.daemon_threads = True
+        self.port = self.httpd.server_address[1]
+        self.url = f"http://{LOOPBACK}:{self.port}/"
+        self.thread = threading.Thread(target=self.httpd.serve_forever, name="view-http", daemon=True)
+
+    def emit(self, event: str, data) -> None:
+        if event == "meta":
+            self.meta.update(data)
+        self.hub.emit(event, data)
+
+    def start(self) -> "LiveServer":
+        self.thread.start()
+        self.hub.emit("meta", self.meta)
+        return self
+
+    def clients_done(self, timeout_s: float) -> None:
+        """Wait (at most ``timeout_s``) until every connected page has been sent every event."""
+        deadline = time.monotonic() + timeout_s
+        with self.hub.cond:
+            while any(n < len(self.hub.events) for n in self.hub.clients.values()):
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    return
+                self.hub.cond.wait(timeout=left)
+
+    def stop(self) -> None:
+        self.hub.close()
+        self.httpd.shutdown()
+        self.httpd.server_close()
+
+
+def live_run(scenario, run_dir: Path, runner, *, port: int = 0, dt: float = 1.0, hold_s: float = 0.0,
+             announce=None) -> dict:
+    """Run the fleet with ``runner(scenario, run_dir) -> record`` while serving its live view.
+    ``announce(url)`` is called once the page is up; after the run, the server stays ``hold_s`` s."""
+    meta = meta_for_scenario(scenario, dt=dt)
+    obstacles = obstacle_polys([ob.to_dict() for ob in scenario.obstacles])
+    server = LiveServer(meta, port=port, obstacles=obstacles).start()
+    feed = ViewFeed(server.emit, dt=dt)
+    feed.set_channel(meta["channel"])
+    tail = LogTail(run_dir, feed).start()
+    if announce is not None:
+        announce(server.url)
+    record: dict = {}
+    try:
+        record = runner(scenario, run_dir)
+    finally:
+        tail.stop()
+        feed.finish(record.get("status") if record else "interrupted")
+        server.clients_done(5.0)
+        if hold_s > 0:
+            time.sleep(hold_s)
+        server.stop()
+    return record
