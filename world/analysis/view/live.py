@@ -355,6 +355,9 @@ class LiveServer:
                         with hub.cond:
                             hub.clients.pop(me, None)
                             hub.cond.notify_all()
+                elif self.path == "/favicon.ico":
+                    self.send_response(204)
+                    self.end_headers()
                 else:
                     self.send_error(404)
 
