@@ -14,7 +14,8 @@ from viewer_util import IPSI, IX, IY, make_run, step_records
 from world.analysis.view.data import build_view, frames_from_logs
 from world.analysis.view.live import LiveServer, LogTail, ViewFeed
 from world.analysis.view.page import render_page
-from world.runlog import LogWriter, load_run, vehicle_log_path
+from comms.runlog import LogWriter, vehicle_log_path
+from world.analysis.rundata import load_run
 
 
 @pytest.fixture(scope="module")
@@ -84,7 +85,7 @@ def test_any_new_drop_reason_is_kept(run_dir, tmp_path):
         w.write("rx", t=10.0, sender=0, seq=99, t_send=9.0, delivered=False, t_arrive=math.inf,
                 reason="half_duplex")
     logs = load_run(d)
-    from world.metrics import vehicle_series
+    from world.analysis.metrics import vehicle_series
     frames = frames_from_logs(logs, vehicle_series(logs), 1500.0)
     f = [f for f in frames if f[4] == "half_duplex"]
     assert len(f) == 1 and f[0][5] == 0 and f[0][2:4] == [0, 1]
@@ -109,7 +110,7 @@ def test_build_view_rejects_bad_dt(tmp_path):
 
 @pytest.mark.unit
 def test_view_command_refuses_a_non_run_folder(tmp_path, capsys):
-    from world.cli import main
+    from world.runtime.cli import main
     assert main(["view", str(tmp_path)]) == 2
     assert "not a run folder" in capsys.readouterr().err
 
@@ -168,3 +169,32 @@ def test_mp4_needs_only_registry_packages(run_dir, tmp_path):
     out = write_video(run_dir, tmp_path / "run.mp4", fmt="mp4", fps=2, speed=20.0, width_px=480)
     head = out.read_bytes()[:12]
     assert head[4:8] == b"ftyp" and out.stat().st_size > 1000
+
+
+@pytest.mark.unit
+def test_monitor_feed_joins_truth_and_vehicle_records():
+    """The documented monitor schema (ARCHITECTURE.md, monitor key space) -> view events."""
+    from world.analysis.view.live import MonitorFeed
+    events = []
+    feed = MonitorFeed(lambda e, d: events.append((e, d)))
+    x0 = [0.0] * 12
+    x0[IX], x0[IY], x0[IPSI] = 10.0, 20.0, 0.5
+    feed.record({"v": 1, "kind": "info", "run_id": "r", "ids": [0, 1], "waypoint": [600.0, 15.0],
+                 "arrival_radius": 90.0, "f": 30.0,
+                 "obstacles": [{"kind": "circle", "center": [100.0, 0.0], "radius": 10.0}]})
+    veh = {"v": 1, "kind": "vehicle", "vehicle": 0, "k": 3, "t": 4.0, "xhat": [1.0] * 12,
+           "P_diag": [0.25] * 12, "P_xy": [0.25, 0.01, 0.01, 0.25],
+           "peers": [{"id": 1, "pos": [5.0, 6.0], "var": 2.0, "age": 1.5}], "rx": 10, "rx_delivered": 7}
+    feed.record(veh)
+    assert not [e for e, _ in events if e == "sample"]          # waits for the truth of tick 3
+    feed.record({"v": 1, "kind": "truth", "k": 3, "t": 4.0, "ids": [0, 1], "x": [x0, x0]})
+    feed.record({"v": 1, "kind": "vehicle", "vehicle": 1, "k": "three"})   # dropped, no crash
+    feed.record({"v": 1, "kind": "status", "event": "end", "status": "completed", "reason": "time limit"})
+    kinds = [e for e, _ in events]
+    assert kinds[:2] == ["meta", "obstacles"] and kinds[-1] == "end"
+    (smp,) = [d for e, d in events if e == "sample"]
+    assert smp["t"] == 4.0
+    row = smp["v"]["0"]
+    assert row[:3] == [10.0, 20.0, 0.5] and row[3] == 1.0 and row[7] == 0.01
+    assert smp["p"]["0"] == [[1, 5.0, 6.0, 1.0, 0.0, 1.0, 1.5]]
+    assert events[-1][1]["delivered_ratio"] == pytest.approx(0.7)

@@ -24,7 +24,7 @@ SHOTS = Path(os.environ.get("AUVFLEET_SHOTS", "/tmp/auvfleet-shots"))
 def _start_live(scen: Path, run_dir: Path):
     env = dict(os.environ)
     env["PYTHONPATH"] = os.pathsep.join([str(Path(__file__).parents[1]), env.get("PYTHONPATH", "")])
-    proc = subprocess.Popen([sys.executable, "-m", "world.cli", "run", str(scen), "--live", "--port", "0",
+    proc = subprocess.Popen([sys.executable, "-m", "world.runtime.cli", "run", str(scen), "--live", "--port", "0",
                              "--out", str(run_dir), "--quiet", "--no-report"],
                             stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True, env=env)
     url: list[str] = []
@@ -81,7 +81,7 @@ def test_live_page_follows_the_running_fleet(tmp_path):
             assert check_vehicles(drawn, steps, t) == 4
             check_ghosts(drawn, steps[0][round(t, 6)], 0)
         frames = driver.execute_script("return window.viewer.state().frames")
-        from world.runlog import load_run
+        from world.analysis.rundata import load_run
         n_rx = sum(len(pl.by_kind.get("rx", [])) for pl in load_run(run_dir).vehicles.values())
         assert frames == n_rx > 0
     finally:
@@ -91,7 +91,7 @@ def test_live_page_follows_the_running_fleet(tmp_path):
             proc.wait(timeout=30)
     # the watched run equals an unobserved one (in-process lockstep == zenoh run, bit for bit)
     from config.scenario import load_scenario
-    from world.inprocess import run_inprocess
+    from world.runtime.inprocess import run_inprocess
     ref = tmp_path / "ref"
     (ref / "logs").mkdir(parents=True)
     run_inprocess(load_scenario(scen), ref)

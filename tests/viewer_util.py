@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from world.runlog import load_run
+from world.analysis.rundata import load_run
 
 IX, IY, IPSI = 6, 7, 11
 
@@ -21,7 +21,7 @@ def short_scenario(path: Path, *, t_max_s: float = 40.0, loss_prob: float = 0.3,
 
 
 def make_run(tmp: Path) -> Path:
-    from world.cli import main
+    from world.runtime.cli import main
     scen = short_scenario(tmp / "short.toml")
     run_dir = tmp / "run"
     code = main(["run", str(scen), "--inprocess", "--out", str(run_dir), "--quiet"])

@@ -4,7 +4,7 @@ Server-Sent Events.
 Pieces (each usable alone):
 
 - :class:`ViewFeed` turns process records into view events. Its input is the record schema of the
-  run logs (``world.runlog``): ``(source, record)`` with ``source`` ``"world"`` or a vehicle id and
+  run logs (``comms.runlog``): ``(source, record)`` with ``source`` ``"world"`` or a vehicle id and
   ``record`` a dict with a ``kind``; it uses ``step`` and ``rx`` of the vehicles and
   ``world_start`` / ``world_end`` of the world and ignores the rest. Its output is the view document
   of :mod:`world.analysis.view.data` piece by piece: ``("meta", {...})``, ``("obstacles", [...])``,
@@ -225,59 +225,170 @@ class LogTail:
             self.thread.join(timeout=10.0)
 
 
-class MonitorSource:
-    """The same records from zenoh: a subscriber on ``auvfleet/<run_id>/monitor/**``. The callback
-    only decodes and enqueues (never blocks); a thread hands the records to the feed. Payloads are
-    msgpack (or JSON) maps of the log-record schema with the ``vehicle`` id (or ``"world"``) in a
-    ``source`` field or as the last key segment."""
+class MonitorFeed:
+    """Monitor records (ARCHITECTURE.md, *monitor* key space) in, view events out.
 
-    def __init__(self, session, namespace: str, feed: ViewFeed, maxsize: int = 100000) -> None:
+    ``info`` gives the header and the map; ``truth`` (world, per tick) and ``vehicle`` (each
+    vehicle shell, per tick) are joined on ``(vehicle, k)`` into one sample row (truth pose +
+    estimate + covariance) with that vehicle's peer beliefs; ``status`` with ``event = "end"`` ends
+    the feed. The monitor carries a peer's position variance only as a trace (``var``), so the
+    ghosts' ellipses are circles of that trace unless a record also carries ``cov`` [xx, xy, yy];
+    it carries frame *counts* (``rx``, ``rx_delivered``), not frames: optional ``frames`` (a list of
+    the log's ``rx`` dicts) are drawn when present."""
+
+    def __init__(self, emit, *, dt: float = 1.0) -> None:
+        self.emit = emit
+        self.dt = dt
+        self.truth: dict[int, dict[int, tuple]] = {}        # k -> vid -> (t, x12)
+        self.est: dict[int, dict[int, dict]] = {}           # k -> vid -> vehicle record
+        self.last_kept: dict[int, float] = {}
+        self.counts: dict[int, tuple[float, float]] = {}
+        self.frames = ViewFeed(emit, dt=dt)                  # positions for optional frames
+        self.ended = False
+
+    def _join(self, k: int, vid: int) -> None:
+        tr = self.truth.get(k, {}).get(vid)
+        rec = self.est.get(k, {}).get(vid)
+        if tr is None or rec is None:
+            return
+        t, x = tr
+        self.truth[k].pop(vid, None)
+        self.est[k].pop(vid, None)
+        last = self.last_kept.get(vid)
+        if last is not None and t < last + self.dt - 1e-6:
+            return
+        self.last_kept[vid] = t
+        pd = rec.get("P_diag") or [math.nan] * 12
+        pxy = rec.get("P_xy")
+        cross = pxy[1] if isinstance(pxy, (list, tuple)) and len(pxy) == 4 else pxy
+        peers = []
+        for p in rec.get("peers") or []:
+            try:
+                cov = p.get("cov")
+                if cov is None:
+                    var = float(p["var"]) if p.get("var") is not None else math.nan
+                    cov = (var / 2.0, 0.0, var / 2.0)
+                peers.append([int(p["id"]), _r(p["pos"][0]), _r(p["pos"][1]), _r(cov[0], 4), _r(cov[1], 4),
+                              _r(cov[2], 4), _r(p["age"]) if p.get("age") is not None else None])
+            except (KeyError, TypeError, ValueError, IndexError):
+                continue
+        xh = [math.nan if v is None else v for v in (rec.get("xhat") or [math.nan] * 12)]
+        pd = [math.nan if v is None else v for v in pd]
+        self.emit("sample", {"t": round(float(t), 6),
+                             "v": {str(vid): sample_row([math.nan if v is None else v for v in x], xh, pd, cross)},
+                             "p": {str(vid): peers}})
+        if rec.get("rx") is not None:
+            self.counts[vid] = (float(rec.get("rx") or 0), float(rec.get("rx_delivered") or 0))
+        for fr in rec.get("frames") or []:
+            if isinstance(fr, dict):
+                self.frames.record(vid, dict(fr, kind="rx"))
+
+    def record(self, rec: dict) -> None:
+        kind = rec.get("kind")
+        try:
+            if kind == "info":
+                meta = {key: rec[key] for key in ("run_id", "ids", "waypoint", "arrival_radius", "f") if key in rec}
+                self.emit("meta", meta)
+                if rec.get("obstacles") is not None:
+                    self.emit("obstacles", obstacle_polys(rec["obstacles"]))
+            elif kind == "truth":
+                k, t = int(rec["k"]), float(rec["t"])
+                for vid, x in zip(rec["ids"], rec["x"]):
+                    vid = int(vid)
+                    self.truth.setdefault(k, {})[vid] = (t, x)
+                    # the frames' positions: the truth track, at tick times
+                    tr = self.frames.track.setdefault(vid, ([], [], []))
+                    if x[IX] is not None and x[IY] is not None and (not tr[0] or t > tr[0][-1]):
+                        tr[0].append(t)
+                        tr[1].append(float(x[IX]))
+                        tr[2].append(float(x[IY]))
+                    self._join(k, vid)
+                self.frames.retry()
+            elif kind == "vehicle":
+                k, vid = int(rec["k"]), int(rec["vehicle"])
+                self.est.setdefault(k, {})[vid] = rec
+                self._join(k, vid)
+            elif kind == "status" and rec.get("event") == "end" and not self.ended:
+                self.finish(rec.get("status"), rec.get("reason"))
+        except (KeyError, TypeError, ValueError, IndexError):
+            return       # a malformed monitor record is dropped (the monitor is best effort)
+        for old in [k for k in self.truth if self.truth and k < max(self.truth) - 50]:
+            self.truth.pop(old, None)
+            self.est.pop(old, None)
+
+    def finish(self, status: str | None = None, reason: str | None = None) -> None:
+        if self.ended:
+            return
+        self.ended = True
+        self.frames.retry(final=True)
+        rx = sum(c[0] for c in self.counts.values())
+        ok = sum(c[1] for c in self.counts.values())
+        self.emit("end", {"status": status or "ended", "stop_reason": reason,
+                          "delivered_ratio": (ok / rx) if rx else None})
+
+
+class MonitorSource:
+    """A zenoh client of the run's router subscribed to ``monitor/**`` (best effort). The
+    callback only decodes and enqueues, never blocks; a thread feeds :class:`MonitorFeed`. Opened
+    through ``comms`` (the layer that may touch zenoh)."""
+
+    def __init__(self, zenoh_params, endpoint: str, run_id: str, feed: MonitorFeed,
+                 maxsize: int = 100000, retry_s: float = 10.0) -> None:
+        from comms.session import open_session
+        from comms.zenoh_config import build_config
         self.feed = feed
-        self.q: "queue.Queue[tuple]" = queue.Queue(maxsize=maxsize)
+        self.q: "queue.Queue[dict]" = queue.Queue(maxsize=maxsize)
         self.dropped = 0
-        self.sub = session.declare_subscriber(f"{namespace}/monitor/**", self._cb)
+        self.session = open_session(build_config(zenoh_params, role="client", endpoint=endpoint, run_id=run_id),
+                                    retry_s=retry_s)
+        self.sub = self.session.declare_subscriber("monitor/**", self._cb)
         self._stop = threading.Event()
         self.thread = threading.Thread(target=self._run, name="view-monitor", daemon=True)
         self.thread.start()
 
     @staticmethod
-    def decode(key: str, payload: bytes):
+    def decode(payload: bytes) -> dict | None:
         try:
-            rec = msgpack.unpackb(payload, raw=False, strict_map_key=False)
-        except Exception:
+            from comms.monitor import MonitorError, decode   # type: ignore[import-not-found]
+        except ImportError:         # before the house branch's monitor module: same wire form
             try:
-                rec = json.loads(payload)
+                rec = msgpack.unpackb(payload, raw=False)
             except Exception:
                 return None
-        if not isinstance(rec, dict):
+            return rec if isinstance(rec, dict) and "kind" in rec else None
+        try:
+            return decode(payload)
+        except MonitorError:
             return None
-        source = rec.get("source", rec.get("vehicle", key.rsplit("/", 1)[-1]))
-        return source, rec
 
     def _cb(self, sample) -> None:
-        item = self.decode(str(sample.key_expr), bytes(sample.payload.to_bytes()))
-        if item is None:
+        try:
+            rec = self.decode(bytes(sample.payload.to_bytes()))
+        except Exception:
+            rec = None
+        if rec is None:
             return
         try:
-            self.q.put_nowait(item)
+            self.q.put_nowait(rec)
         except queue.Full:
             self.dropped += 1
 
     def _run(self) -> None:
-        while not self._stop.is_set():
+        while not (self._stop.is_set() and self.q.empty()):
             try:
-                source, rec = self.q.get(timeout=0.2)
+                rec = self.q.get(timeout=0.2)
             except queue.Empty:
                 continue
-            self.feed.record(source, rec)
+            self.feed.record(rec)
 
     def stop(self) -> None:
         self._stop.set()
         self.thread.join(timeout=5.0)
-        try:
-            self.sub.undeclare()
-        except Exception:
-            pass
+        for closer in (self.sub.undeclare, self.session.close):
+            try:
+                closer()
+            except Exception:
+                pass
 
 
 class _Hub:
@@ -393,23 +504,59 @@ class LiveServer:
         self.httpd.server_close()
 
 
+def _monitor_when_ready(scenario, run_dir: Path, feed: MonitorFeed, stop: threading.Event, out: list) -> None:
+    """Connect the monitor subscriber once the launcher has written the endpoint to run.json."""
+    while not stop.is_set():
+        try:
+            rec = json.loads((Path(run_dir) / "run.json").read_text())
+        except (OSError, ValueError):
+            rec = {}
+        if rec.get("endpoint") and rec.get("run_id"):
+            try:
+                out.append(MonitorSource(scenario.zenoh, rec["endpoint"], rec["run_id"], feed))
+                feed.emit("meta", {"run_id": rec["run_id"], "mode": rec.get("mode")})
+            except Exception as exc:      # the run goes on without its viewer
+                out.append(exc)
+            return
+        stop.wait(0.1)
+
+
 def live_run(scenario, run_dir: Path, runner, *, port: int = 0, dt: float = 1.0, hold_s: float = 0.0,
-             announce=None) -> dict:
+             source: str = "logs", announce=None) -> dict:
     """Run the fleet with ``runner(scenario, run_dir) -> record`` while serving its live view.
-    ``announce(url)`` is called once the page is up; after the run, the server stays ``hold_s`` s."""
+
+    ``source`` "logs" follows the run folder's logs (every element of the replay, any runner);
+    "monitor" subscribes to the zenoh monitor key space (process runs only; no frame lines unless
+    the monitor carries them). ``announce(url)`` is called once the page is up; after the run, the
+    server stays ``hold_s`` s."""
+    if source not in ("logs", "monitor"):
+        raise ValueError(f"live source must be 'logs' or 'monitor', got {source!r}")
     meta = meta_for_scenario(scenario, dt=dt)
     obstacles = obstacle_polys([ob.to_dict() for ob in scenario.obstacles])
-    server = LiveServer(meta, port=port, obstacles=obstacles).start()
-    feed = ViewFeed(server.emit, dt=dt)
-    feed.set_channel(meta["channel"])
-    tail = LogTail(run_dir, feed).start()
+    server = LiveServer(dict(meta, source=source), port=port, obstacles=obstacles).start()
+    stop = threading.Event()
+    monitor: list = []
+    if source == "logs":
+        feed: ViewFeed | MonitorFeed = ViewFeed(server.emit, dt=dt)
+        feed.set_channel(meta["channel"])
+        tail = LogTail(run_dir, feed).start()
+    else:
+        feed = MonitorFeed(server.emit, dt=dt)
+        feed.frames.set_channel(meta["channel"])
+        threading.Thread(target=_monitor_when_ready, args=(scenario, run_dir, feed, stop, monitor),
+                         name="view-monitor-connect", daemon=True).start()
     if announce is not None:
         announce(server.url)
     record: dict = {}
     try:
         record = runner(scenario, run_dir)
     finally:
-        tail.stop()
+        stop.set()
+        if source == "logs":
+            tail.stop()
+        for m in monitor:
+            if isinstance(m, MonitorSource):
+                m.stop()
         feed.finish(record.get("status") if record else "interrupted")
         server.clients_done(5.0)
         if hold_s > 0:

@@ -36,7 +36,7 @@ def _load(name: str, seed: int | None):
 
 def cmd_run(args) -> int:
     scenario = _load(args.scenario, args.seed)
-    from world.launcher import default_run_dir
+    from world.runtime.launcher import default_run_dir
     run_dir = Path(args.out) if args.out else default_run_dir(scenario)
     print(f"auvfleet: {scenario.run.name}, seed {scenario.seed}, {len(scenario.vehicles)} vehicles, "
           f"{'in-process' if args.inprocess else 'one process per vehicle over zenoh'} -> {run_dir}",
@@ -44,12 +44,16 @@ def cmd_run(args) -> int:
     def runner(sc, rd):
         if args.inprocess:
             return run_inprocess_cli(sc, rd, quiet=args.quiet)
-        from world.launcher import launch
+        from world.runtime.launcher import launch
         return launch(sc, rd, quiet=args.quiet)
 
+    if args.live and args.live_source == "monitor" and args.inprocess:
+        print("error: --live-source monitor needs a zenoh fleet (not --inprocess)", file=sys.stderr)
+        return 2
     if args.live:
         from world.analysis.view.live import live_run
         record = live_run(scenario, run_dir, runner, port=args.port, hold_s=args.live_hold,
+                          source=args.live_source,
                           announce=lambda url: print(f"auvfleet: live view at {url}", file=sys.stderr, flush=True))
     else:
         record = runner(scenario, run_dir)
@@ -67,8 +71,8 @@ def cmd_run(args) -> int:
 
 
 def run_inprocess_cli(scenario, run_dir: Path, quiet: bool = False) -> dict:
-    from world.inprocess import run_inprocess
-    from world.launcher import Progress, prepare_run_dir
+    from world.runtime.inprocess import run_inprocess
+    from world.runtime.launcher import Progress, prepare_run_dir
     prepare_run_dir(scenario, run_dir, "inprocess", {"mode": "inprocess"})
     prog = None if quiet else Progress()
     t0 = time.monotonic()
@@ -93,7 +97,7 @@ def run_inprocess_cli(scenario, run_dir: Path, quiet: bool = False) -> dict:
 
 def _report(run_dir: Path) -> None:
     try:
-        from world.report import write_report
+        from world.analysis.report import write_report
     except ImportError:
         return
     out = write_report(run_dir)
@@ -143,7 +147,7 @@ def cmd_report(args) -> int:
 
 
 def cmd_sweep(args) -> int:
-    from world.sweep import run_sweep
+    from world.runtime.sweep import run_sweep
     return run_sweep(Path(args.experiment), out=Path(args.out) if args.out else None, jobs=args.jobs)
 
 
@@ -177,6 +181,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--live", action="store_true",
                    help="serve a live view of the run on http://127.0.0.1:PORT/ while it runs")
     p.add_argument("--port", type=int, default=0, help="--live: loopback port (default: a free one)")
+    p.add_argument("--live-source", choices=("logs", "monitor"), default="logs",
+                   help="--live: follow the run folder's logs (default, everything) or the zenoh monitor keys")
     p.add_argument("--live-hold", type=float, default=0.0,
                    help="--live: keep serving this many seconds after the run (the page keeps its data anyway)")
     p.set_defaults(fn=cmd_run)
@@ -210,7 +216,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     except Exception as exc:
-        from world.launcher import RunDirInUse
+        from world.runtime.launcher import RunDirInUse
         if isinstance(exc, RunDirInUse):
             print(f"error: {exc}", file=sys.stderr)
             return 2
