@@ -198,3 +198,17 @@ def test_monitor_feed_joins_truth_and_vehicle_records():
     assert row[:3] == [10.0, 20.0, 0.5] and row[3] == 1.0 and row[7] == 0.01
     assert smp["p"]["0"] == [[1, 5.0, 6.0, 1.0, 0.0, 1.0, 1.5]]
     assert events[-1][1]["delivered_ratio"] == pytest.approx(0.7)
+
+
+@pytest.mark.unit
+def test_video_ellipse_matches_the_covariance():
+    from world.analysis.view.video import ellipse_params
+    rng = np.random.default_rng(3)
+    for _ in range(50):
+        A = rng.normal(size=(2, 2))
+        C = A @ A.T + 1e-3 * np.eye(2)
+        a, b, ang = ellipse_params(C[0, 0], C[0, 1], C[1, 1], sigmas=2.0)
+        lam, vec = np.linalg.eigh(C)
+        assert [a, b] == pytest.approx([2 * np.sqrt(lam[1]), 2 * np.sqrt(lam[0])], rel=1e-9)
+        major = np.array([np.cos(ang), np.sin(ang)])
+        assert abs(abs(major @ vec[:, 1]) - 1.0) < 1e-9

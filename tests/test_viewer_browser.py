@@ -62,6 +62,13 @@ def check_ghosts(drawn: dict, rec: dict, observer: int) -> int:
         assert g["observer"] == observer
         assert [g["x"], g["y"]] == pytest.approx(pos, abs=1e-3)
         assert [g["cxx"], g["cxy"], g["cyy"]] == pytest.approx(cov, abs=1e-4)
+        # the drawn 2-sigma ellipse: semi-axes 2 sqrt(eigenvalues), major axis along the eigenvector
+        lam, vec = np.linalg.eigh(np.array([[cov[0], cov[1]], [cov[1], cov[2]]]))
+        ell = g["ellipse"]
+        assert [ell["a"], ell["b"]] == pytest.approx([2 * np.sqrt(lam[1]), 2 * np.sqrt(lam[0])], rel=2e-3, abs=1e-3)
+        if lam[1] - lam[0] > 1e-3 * lam[1]:
+            major = np.array([np.cos(ell["ang"]), np.sin(ell["ang"])])    # (north, east)
+            assert abs(abs(major @ vec[:, 1]) - 1.0) < 1e-3
     # four lattice vertices per ghost, one marked as the one it steers to
     assert len(drawn["vertices"]) == 4 * len(ghosts)
     if ghosts:

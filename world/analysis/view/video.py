@@ -41,7 +41,9 @@ def _reason_color(r: str, extra: dict) -> str:
 
 
 def ellipse_params(cxx, cxy, cyy, sigmas: float = 2.0):
-    """(semi-axis a, semi-axis b, angle of a from north towards east) of a position covariance."""
+    """(semi-major a, semi-minor b, angle of a from north towards east) of a position covariance
+    (x north, y east), ``sigmas`` standard deviations. In the chart view (east right, north up) a
+    patch drawn with height 2a along north and width 2b is rotated by ``-angle``."""
     tr, det = cxx + cyy, cxx * cyy - cxy * cxy
     disc = math.sqrt(max(tr * tr / 4 - det, 0.0))
     l1, l2 = max(tr / 2 + disc, 0.0), max(tr / 2 - disc, 0.0)
@@ -154,7 +156,7 @@ def write_video(run_dir: Path, out: Path, *, fmt: str = "gif", fps: int = 15, sp
                 ax.plot(y, x, "o", mfc="none", mec=col, ms=7, alpha=0.8)
                 if cxx is not None and cyy is not None:
                     a, b, ang = ellipse_params(cxx, cxy or 0.0, cyy)
-                    ax.add_patch(Ellipse((y, x), 2 * b, 2 * a, angle=math.degrees(ang), fc="none", ec=col, lw=1.0))
+                    ax.add_patch(Ellipse((y, x), 2 * b, 2 * a, angle=-math.degrees(ang), fc="none", ec=col, lw=1.0))
                 for o in OFFS:
                     vx, vy = x + f * o[0], y + f * o[1]
                     ax.plot(vy, vx, "+", color=col, ms=6)
@@ -173,7 +175,7 @@ def write_video(run_dir: Path, out: Path, *, fmt: str = "gif", fps: int = 15, sp
                         arrowprops=dict(arrowstyle="-|>", color=c, lw=2.0, mutation_scale=14))
             if r[6] is not None and r[8] is not None:
                 a, b, ang = ellipse_params(r[6], r[7] or 0.0, r[8])
-                ax.add_patch(Ellipse((r[4], r[3]), 2 * b, 2 * a, angle=math.degrees(ang), fc="none", ec=c,
+                ax.add_patch(Ellipse((r[4], r[3]), 2 * b, 2 * a, angle=-math.degrees(ang), fc="none", ec=c,
                                      ls="--", lw=1.0))
             ax.plot(r[4], r[3], "o", mfc="none", mec="k", ms=4)
             ax.text(r[1] + 3, r[0] + 3, v, fontsize=8)
