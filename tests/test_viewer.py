@@ -9,13 +9,13 @@ import shutil
 
 import numpy as np
 import pytest
-
 from viewer_util import IPSI, IX, IY, make_run, step_records
+
+from comms.runlog import LogWriter, vehicle_log_path
+from world.analysis.rundata import load_run
 from world.analysis.view.data import build_view, frames_from_logs
 from world.analysis.view.live import LiveServer, LogTail, ViewFeed
 from world.analysis.view.page import render_page
-from comms.runlog import LogWriter, vehicle_log_path
-from world.analysis.rundata import load_run
 
 
 @pytest.fixture(scope="module")
@@ -24,7 +24,7 @@ def run_dir(tmp_path_factory):
 
 
 def _page_doc(html: str) -> dict:
-    m = re.search(r'<script id="view-data" type="application/json">(.*?)</script>', html, re.S)
+    m = re.search(r'<script id="view-data" type="application/json">(.*?)</script>', html, re.DOTALL)
     assert m, "no data block"
     return json.loads(m.group(1))
 
@@ -151,6 +151,7 @@ def test_live_feed_rebuilds_the_replay_document(run_dir):
 @pytest.mark.integration
 def test_gif_from_the_same_document(run_dir, tmp_path):
     from PIL import Image
+
     from world.analysis.view.video import write_video
     out = write_video(run_dir, tmp_path / "run.gif", fmt="gif", fps=2, speed=10.0, width_px=480)
     im = Image.open(out)
@@ -212,3 +213,21 @@ def test_video_ellipse_matches_the_covariance():
         assert [a, b] == pytest.approx([2 * np.sqrt(lam[1]), 2 * np.sqrt(lam[0])], rel=1e-9)
         major = np.array([np.cos(ang), np.sin(ang)])
         assert abs(abs(major @ vec[:, 1]) - 1.0) < 1e-9
+
+
+@pytest.mark.integration
+def test_view_of_a_killed_run_without_world_log(run_dir, tmp_path, capsys):
+    """A vehicle log cut mid-record and no world log: the replay is still written, up to the cut."""
+    from world.runtime.cli import main
+    d = tmp_path / "killed"
+    shutil.copytree(run_dir, d)
+    (d / "logs" / "world.msgpack").unlink()
+    (d / "view.html").unlink()
+    p = vehicle_log_path(d, 2)
+    data = p.read_bytes()
+    p.write_bytes(data[: len(data) // 2 + 7])
+    assert main(["view", str(d), "--out", str(tmp_path / "k.html")]) == 0
+    doc = _page_doc((tmp_path / "k.html").read_text())
+    last2 = max(s["t"] for s in doc["samples"] if "2" in s["v"])
+    assert 0 < last2 < doc["samples"][-1]["t"]
+    assert "replay written" in capsys.readouterr().err

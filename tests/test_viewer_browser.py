@@ -9,9 +9,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from browser_util import chrome, console_errors, wait_until
 from viewer_util import IPSI, IX, IY, make_run, step_records
+
 from world.analysis.view.data import build_view
 
 pytestmark = [pytest.mark.integration, pytest.mark.browser]
@@ -161,6 +161,6 @@ def test_screenshot_is_a_drawing(page, run_dir):
     meta = page.execute_script("return window.viewer.meta()")
     for i, (vid, v) in enumerate(sorted(drawn["vehicles"].items())):
         want = np.array([int(meta["style"]["palette"][i][j:j + 2], 16) for j in (1, 3, 5)])
-        px, py = int(round(v["px"])), int(round(v["py"]))
+        px, py = round(v["px"]), round(v["py"])
         patch = crop[max(py - 4, 0):py + 5, max(px - 4, 0):px + 5].reshape(-1, 3).astype(int)
         assert np.min(np.abs(patch - want).sum(axis=1)) < 60, (vid, want, patch[:3])

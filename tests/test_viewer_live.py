@@ -11,7 +11,6 @@ import threading
 from pathlib import Path
 
 import pytest
-
 from browser_util import chrome, console_errors, wait_until
 from fleet_util import max_difference, trajectories
 from test_viewer_browser import check_ghosts, check_vehicles, set_slider

@@ -126,13 +126,17 @@ def cmd_view(args) -> int:
                 try:
                     out = write_video(run_dir, Path(path), fmt=fmt, fps=args.fps, speed=args.speed,
                                       dt=args.dt)
-                except VideoError as exc:
+                except (VideoError, OSError) as exc:
                     print(f"error: {exc}", file=sys.stderr)
                     return 2
                 print(f"auvfleet: {fmt} written to {out} ({out.stat().st_size / 1e6:.2f} MB)", file=sys.stderr)
         if not args.out:
             return 0
-    out = write_view(run_dir, Path(args.out) if args.out else None, dt=args.dt)
+    try:
+        out = write_view(run_dir, Path(args.out) if args.out else None, dt=args.dt)
+    except OSError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     print(f"auvfleet: replay written to {out} ({out.stat().st_size / 1e6:.2f} MB)", file=sys.stderr)
     return 0
 

@@ -30,8 +30,18 @@ from pathlib import Path
 
 import msgpack
 
-from world.analysis.view.data import (IX, IY, _r, _sound_speed, frame_end, obstacle_polys, peer_rows,
-                                      sample_row, STYLE, VIEW_SCHEMA)
+from world.analysis.view.data import (
+    IX,
+    IY,
+    STYLE,
+    VIEW_SCHEMA,
+    _r,
+    _sound_speed,
+    frame_end,
+    obstacle_polys,
+    peer_rows,
+    sample_row,
+)
 from world.analysis.view.page import render_page
 
 LOOPBACK = "127.0.0.1"
@@ -213,7 +223,7 @@ class LogTail:
             self._stop.wait(self.poll_s)
         self.poll_once()
 
-    def start(self) -> "LogTail":
+    def start(self) -> LogTail:
         self.thread = threading.Thread(target=self._run, name="view-logtail", daemon=True)
         self.thread.start()
         return self
@@ -337,7 +347,7 @@ class MonitorSource:
         from comms.session import open_session
         from comms.zenoh_config import build_config
         self.feed = feed
-        self.q: "queue.Queue[dict]" = queue.Queue(maxsize=maxsize)
+        self.q: queue.Queue[dict] = queue.Queue(maxsize=maxsize)
         self.dropped = 0
         self.session = open_session(build_config(zenoh_params, role="client", endpoint=endpoint, run_id=run_id),
                                     retry_s=retry_s)
@@ -349,7 +359,7 @@ class MonitorSource:
     @staticmethod
     def decode(payload: bytes) -> dict | None:
         try:
-            from comms.monitor import MonitorError, decode   # type: ignore[import-not-found]
+            from comms.monitor import MonitorError, decode  # type: ignore[import-not-found]
         except ImportError:         # before the house branch's monitor module: same wire form
             try:
                 rec = msgpack.unpackb(payload, raw=False)
@@ -483,7 +493,7 @@ class LiveServer:
             self.meta.update(data)
         self.hub.emit(event, data)
 
-    def start(self) -> "LiveServer":
+    def start(self) -> LiveServer:
         self.thread.start()
         self.hub.emit("meta", self.meta)
         return self

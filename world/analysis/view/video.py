@@ -133,7 +133,7 @@ def write_video(run_dir: Path, out: Path, *, fmt: str = "gif", fps: int = 15, sp
         lo = int(np.searchsorted(f_t0, t - span - linger - 1e-9))
         hi = int(np.searchsorted(f_t0, t + 1e-9, side="right"))
         for fr in frames[lo:hi]:
-            t0, t1 = fr[0], max(fr[1] if fr[1] is not None else fr[0], fr[0])
+            t1 = max(fr[1] if fr[1] is not None else fr[0], fr[0])
             if t > t1 + linger or fr[6] is None or fr[8] is None:
                 continue
             inflight = t <= t1
@@ -172,7 +172,7 @@ def write_video(run_dir: Path, out: Path, *, fmt: str = "gif", fps: int = 15, sp
             L = 4.0   # metres; hull as an arrow along the heading
             ax.annotate("", xy=(r[1] + L * math.sin(psi), r[0] + L * math.cos(psi)),
                         xytext=(r[1] - L * math.sin(psi), r[0] - L * math.cos(psi)),
-                        arrowprops=dict(arrowstyle="-|>", color=c, lw=2.0, mutation_scale=14))
+                        arrowprops={"arrowstyle": "-|>", "color": c, "lw": 2.0, "mutation_scale": 14})
             if r[6] is not None and r[8] is not None:
                 a, b, ang = ellipse_params(r[6], r[7] or 0.0, r[8])
                 ax.add_patch(Ellipse((r[4], r[3]), 2 * b, 2 * a, angle=-math.degrees(ang), fc="none", ec=c,
