@@ -40,7 +40,7 @@ def set_slider(driver, k: int) -> None:
                           "s.dispatchEvent(new Event('input', {bubbles: true}));", k)
 
 
-def check_vehicles(drawn: dict, steps: dict, t: float) -> int:
+def check_vehicles(drawn: dict, steps: dict, t: float, estimate: bool = True) -> int:
     n = 0
     for vid, recs in steps.items():
         rec = recs.get(round(t, 6))
@@ -50,7 +50,8 @@ def check_vehicles(drawn: dict, steps: dict, t: float) -> int:
         assert v["x"] == pytest.approx(rec["x"][IX], abs=1e-3), (vid, t)
         assert v["y"] == pytest.approx(rec["x"][IY], abs=1e-3), (vid, t)
         assert v["psi"] == pytest.approx(rec["x"][IPSI], abs=1e-4), (vid, t)
-        assert v["xh"] == pytest.approx(rec["xhat"][IX], abs=1e-3), (vid, t)
+        if estimate:
+            assert v["xh"] == pytest.approx(rec["xhat"][IX], abs=1e-3), (vid, t)
         n += 1
     return n
 

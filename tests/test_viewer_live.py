@@ -20,11 +20,11 @@ pytestmark = [pytest.mark.system, pytest.mark.browser]
 SHOTS = Path(os.environ.get("AUVFLEET_SHOTS", "/tmp/auvfleet-shots"))
 
 
-def _start_live(scen: Path, run_dir: Path):
+def _start_live(scen: Path, run_dir: Path, source: str = "logs"):
     env = dict(os.environ)
     env["PYTHONPATH"] = os.pathsep.join([str(Path(__file__).parents[1]), env.get("PYTHONPATH", "")])
     proc = subprocess.Popen([sys.executable, "-m", "world.runtime.cli", "run", str(scen), "--live", "--port", "0",
-                             "--out", str(run_dir), "--quiet", "--no-report"],
+                             "--out", str(run_dir), "--quiet", "--no-report", "--live-source", source],
                             stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True, env=env)
     url: list[str] = []
     got = threading.Event()
@@ -89,6 +89,50 @@ def test_live_page_follows_the_running_fleet(tmp_path):
             proc.terminate()
             proc.wait(timeout=30)
     # the watched run equals an unobserved one (in-process lockstep == zenoh run, bit for bit)
+    from config.scenario import load_scenario
+    from world.runtime.inprocess import run_inprocess
+    ref = tmp_path / "ref"
+    (ref / "logs").mkdir(parents=True)
+    run_inprocess(load_scenario(scen), ref)
+    assert max_difference(trajectories(run_dir), trajectories(ref)) == 0.0
+
+
+def test_live_page_from_the_monitor_key_space(tmp_path):
+    """--live-source monitor: the page fed by a best-effort zenoh subscriber on monitor/**; the
+    vehicles are drawn at the world's truth of each tick, and the run equals an unobserved one."""
+    try:
+        import comms.monitor  # noqa: F401
+    except ImportError:
+        pytest.skip("the monitor key space (issue 10, comms/monitor.py) is not in this tree yet")
+    scen = short_scenario(tmp_path / "mon.toml", t_max_s=30.0, loss_prob=0.3, mode="realtime", time_warp=3.0)
+    run_dir = tmp_path / "mon"
+    driver = chrome()
+    proc = None
+    try:
+        proc, url, lines = _start_live(scen, run_dir, source="monitor")
+        driver.get(url)
+        wait_until(driver, "window.viewer && window.viewer.state().n >= 4", 60.0)
+        assert proc.poll() is None, "the run ended before the page showed it"
+        wait_until(driver, "window.viewer.state().ended", 120.0)
+        assert proc.wait(timeout=60) == 0, "".join(lines)
+        assert console_errors(driver) == []
+        steps = step_records(run_dir)
+        n = driver.execute_script("return window.viewer.state().n")
+        assert n >= 20                                   # best effort: most ticks arrive
+        checked = 0
+        for k in range(n):
+            smp = driver.execute_script("return window.viewer.sample(arguments[0])", k)
+            if len(smp["v"]) < 4:
+                continue
+            set_slider(driver, k)
+            drawn = driver.execute_script("return window.viewer.drawn()")
+            checked += check_vehicles(drawn, steps, drawn["t"], estimate=False)
+        assert checked >= 4 * 20
+    finally:
+        driver.quit()
+        if proc is not None and proc.poll() is None:
+            proc.terminate()
+            proc.wait(timeout=30)
     from config.scenario import load_scenario
     from world.runtime.inprocess import run_inprocess
     ref = tmp_path / "ref"

@@ -103,6 +103,8 @@ def write_video(run_dir: Path, out: Path, *, fmt: str = "gif", fps: int = 15, sp
     axs.set_xlabel("time (s)", fontsize=8)
     axs.tick_params(labelsize=7)
     cursor = axs.axvline(st[0], color="#c62828", lw=1.2)
+    box = ax.get_window_extent()
+    box_ratio = box.width / max(box.height, 1.0)
 
     def draw(i: int):
         t = float(t_frames[i])
@@ -166,10 +168,13 @@ def write_video(run_dir: Path, out: Path, *, fmt: str = "gif", fps: int = 15, sp
             if best is not None:
                 ax.plot([own[4], best[2]], [own[3], best[1]], "-", color="k", lw=0.7, alpha=0.6)
                 ax.plot(best[2], best[1], "D", mfc="none", mec="k", ms=7)
+        p = np.asarray(pts, float) if pts else np.zeros((1, 2))
+        c0 = p.mean(axis=0)
+        half = max(np.ptp(p[:, 0]), np.ptp(p[:, 1])) / 2 + 1.6 * f     # the page's "follow fleet"
         for v, r in smp["v"].items():
             c = color.get(v, "#777777")
             psi = r[2] or 0.0
-            L = 4.0   # metres; hull as an arrow along the heading
+            L = 0.06 * half   # the hull as an arrow along the heading
             ax.annotate("", xy=(r[1] + L * math.sin(psi), r[0] + L * math.cos(psi)),
                         xytext=(r[1] - L * math.sin(psi), r[0] - L * math.cos(psi)),
                         arrowprops={"arrowstyle": "-|>", "color": c, "lw": 2.0, "mutation_scale": 14})
@@ -179,12 +184,8 @@ def write_video(run_dir: Path, out: Path, *, fmt: str = "gif", fps: int = 15, sp
                                      ls="--", lw=1.0))
             ax.plot(r[4], r[3], "o", mfc="none", mec="k", ms=4)
             ax.text(r[1] + 3, r[0] + 3, v, fontsize=8)
-        p = np.asarray(pts, float) if pts else np.zeros((1, 2))
-        c = p.mean(axis=0)
-        half = max(np.ptp(p[:, 0]), np.ptp(p[:, 1])) / 2 + 2.2 * f
-        ax.set_xlim(c[1] - half * 1.33, c[1] + half * 1.33)
-        ax.set_ylim(c[0] - half, c[0] + half)
-        ax.set_aspect("equal", adjustable="box")
+        ax.set_xlim(c0[1] - half * box_ratio, c0[1] + half * box_ratio)   # equal aspect on this box
+        ax.set_ylim(c0[0] - half, c0[0] + half)
         ax.set_title(f"t = {t:6.1f} s   selected: vehicle {sel}", fontsize=9)
         ax.set_xlabel("east y (m)", fontsize=8)
         ax.set_ylabel("north x (m)", fontsize=8)
