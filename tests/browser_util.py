@@ -15,7 +15,7 @@ def find_browser() -> tuple[str | None, str | None, str]:
     browser = os.environ.get("AUVFLEET_CHROMIUM") or next(
         (p for p in map(shutil.which, CHROMIUM_NAMES) if p), None)
     driver = os.environ.get("AUVFLEET_CHROMEDRIVER") or shutil.which("chromedriver")
-    missing = [n for n, p in (("chromium", browser), ("chromedriver", driver)) if not p]
+    missing = [n for n, p in (("chromium", browser), ("chromedriver", driver)) if not (p and os.path.exists(p))]
     reason = ""
     if missing:
         reason = (f"{' and '.join(missing)} not installed: run `make browser` "

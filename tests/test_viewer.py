@@ -231,3 +231,12 @@ def test_view_of_a_killed_run_without_world_log(run_dir, tmp_path, capsys):
     last2 = max(s["t"] for s in doc["samples"] if "2" in s["v"])
     assert 0 < last2 < doc["samples"][-1]["t"]
     assert "replay written" in capsys.readouterr().err
+
+
+@pytest.mark.unit
+def test_browser_tests_say_why_they_skip(monkeypatch):
+    import browser_util
+    monkeypatch.setenv("AUVFLEET_CHROMIUM", "/nonexistent/chromium")
+    monkeypatch.delenv("AUVFLEET_CHROMEDRIVER", raising=False)
+    _, _, reason = browser_util.find_browser()
+    assert "chromium" in reason and "make browser" in reason
