@@ -183,6 +183,9 @@ def test_monitor_feed_joins_truth_and_vehicle_records():
     feed.record({"v": 1, "kind": "info", "run_id": "r", "ids": [0, 1], "waypoint": [600.0, 15.0],
                  "arrival_radius": 90.0, "f": 30.0,
                  "obstacles": [{"kind": "circle", "center": [100.0, 0.0], "radius": 10.0}]})
+    feed.record({"v": 1, "kind": "info", "run_id": "r", "ids": [0, 1], "waypoint": [600.0, 15.0],
+                 "arrival_radius": 90.0, "f": 30.0,
+                 "obstacles": [{"kind": "circle", "center": [100.0, 0.0], "radius": 10.0}]})   # repeated: no event
     veh = {"v": 1, "kind": "vehicle", "vehicle": 0, "k": 3, "t": 4.0, "xhat": [1.0] * 12,
            "P_diag": [0.25] * 12, "P_xy": [0.25, 0.01, 0.01, 0.25],
            "peers": [{"id": 1, "pos": [5.0, 6.0], "var": 2.0, "age": 1.5}], "rx": 10, "rx_delivered": 7}

@@ -77,6 +77,28 @@ def check_ghosts(drawn: dict, rec: dict, observer: int) -> int:
     return len(ghosts)
 
 
+def assert_drawing(driver, name: str) -> None:
+    """Screenshot (saved to $AUVFLEET_SHOTS/name): the map canvas is a drawing, not blank, and each
+    vehicle's colour is painted where the page says it drew that vehicle."""
+    from PIL import Image
+    png = driver.get_screenshot_as_png()
+    SHOTS.mkdir(parents=True, exist_ok=True)
+    (SHOTS / name).write_bytes(png)
+    img = np.asarray(Image.open(io.BytesIO(png)).convert("RGB"))
+    r = driver.find_element("id", "map").rect
+    crop = img[int(r["y"]):int(r["y"] + r["height"]), int(r["x"]):int(r["x"] + r["width"])]
+    assert crop.size and len(np.unique(crop.reshape(-1, 3), axis=0)) > 50     # not blank
+    drawn = driver.execute_script("return window.viewer.drawn()")
+    meta = driver.execute_script("return window.viewer.meta()")
+    assert drawn["vehicles"]
+    for vid, v in drawn["vehicles"].items():
+        i = [str(x) for x in meta["ids"]].index(vid)
+        want = np.array([int(meta["style"]["palette"][i][j:j + 2], 16) for j in (1, 3, 5)])
+        px, py = round(v["px"]), round(v["py"])
+        patch = crop[max(py - 4, 0):py + 5, max(px - 4, 0):px + 5].reshape(-1, 3).astype(int)
+        assert np.min(np.abs(patch - want).sum(axis=1)) < 60, (vid, want, patch[:3])
+
+
 def test_page_renders_without_console_errors(page, run_dir):
     assert console_errors(page) == []
     st = page.execute_script("return window.viewer.state()")
@@ -145,23 +167,7 @@ def test_play_advances_time(page):
 
 
 def test_screenshot_is_a_drawing(page, run_dir):
-    from PIL import Image
     n = page.execute_script("return window.viewer.state().n")
     page.execute_script("window.viewer.select(0)")
     set_slider(page, int(n * 0.8))
-    png = page.get_screenshot_as_png()
-    SHOTS.mkdir(parents=True, exist_ok=True)
-    (SHOTS / "replay.png").write_bytes(png)
-    img = np.asarray(Image.open(io.BytesIO(png)).convert("RGB"))
-    canvas = page.find_element("id", "map")
-    r = canvas.rect
-    crop = img[int(r["y"]):int(r["y"] + r["height"]), int(r["x"]):int(r["x"] + r["width"])]
-    assert crop.size and len(np.unique(crop.reshape(-1, 3), axis=0)) > 50     # not blank
-    # each vehicle's own colour is painted where the page says it drew the vehicle
-    drawn = page.execute_script("return window.viewer.drawn()")
-    meta = page.execute_script("return window.viewer.meta()")
-    for i, (vid, v) in enumerate(sorted(drawn["vehicles"].items())):
-        want = np.array([int(meta["style"]["palette"][i][j:j + 2], 16) for j in (1, 3, 5)])
-        px, py = round(v["px"]), round(v["py"])
-        patch = crop[max(py - 4, 0):py + 5, max(px - 4, 0):px + 5].reshape(-1, 3).astype(int)
-        assert np.min(np.abs(patch - want).sum(axis=1)) < 60, (vid, want, patch[:3])
+    assert_drawing(page, "replay.png")

@@ -13,11 +13,10 @@ from pathlib import Path
 import pytest
 from browser_util import chrome, console_errors, wait_until
 from fleet_util import max_difference, trajectories
-from test_viewer_browser import check_ghosts, check_vehicles, set_slider
+from test_viewer_browser import assert_drawing, check_ghosts, check_vehicles, set_slider
 from viewer_util import short_scenario, step_records
 
 pytestmark = [pytest.mark.system, pytest.mark.browser]
-SHOTS = Path(os.environ.get("AUVFLEET_SHOTS", "/tmp/auvfleet-shots"))
 
 
 def _start_live(scen: Path, run_dir: Path, source: str = "logs"):
@@ -64,9 +63,11 @@ def test_live_page_follows_the_running_fleet(tmp_path):
         set_slider(driver, k)
         t = driver.execute_script("return window.viewer.state().t")
         steps = step_records(run_dir)                 # the logs on disk hold (at least) that time
-        assert check_vehicles(driver.execute_script("return window.viewer.drawn()"), steps, t) == 4
-        (SHOTS).mkdir(parents=True, exist_ok=True)
-        driver.save_screenshot(str(SHOTS / "live.png"))
+        drawn = driver.execute_script("return window.viewer.drawn()")
+        assert check_vehicles(drawn, steps, t) == 4
+        assert check_ghosts(drawn, steps[0][round(t, 6)], 0) >= 1     # vehicle 0 is selected
+        assert_drawing(driver, "live.png")
+        assert proc.poll() is None                    # all of the above while the fleet runs
         wait_until(driver, "window.viewer.state().ended", 120.0)
         assert proc.wait(timeout=60) == 0, "".join(lines)
         assert console_errors(driver) == []

@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from comms.runfolder import RunFolder
 from world.analysis.metrics import IPSI, IU, IX, IY, Analysis, analyze, plain, wrap, write_metrics
 
 FIG_DPI = 110
@@ -272,7 +273,7 @@ def report_markdown(m: dict, figures: list[str]) -> str:
     lines = [f"# Run report: {run['name']} (seed {run['seed']})", "",
              f"Status **{m['status']}**, stop reason: {run.get('stop_reason') or 'n/a'}, "
              f"simulated {_fmt(run['t_end_s'], 's', 5)}, wall {_fmt(run.get('wall_s'), 's')}.", "",
-             f"**Outcome ({ok['criteria']} criteria): {'success' if ok['success'] else 'failure'}** — " +
+             f"**Outcome (the scenario's [criteria]): {'success' if ok['success'] else 'failure'}** — " +
              ", ".join(f"{k.replace('_', ' ')}: {_fmt(v)}" for k, v in crit.items()), "",
              "| metric | value |", "|---|---|"]
     rows = [
@@ -317,12 +318,13 @@ def write_report(run_dir: Path) -> Path:
     metrics = plain(a.metrics)
     write_metrics(run_dir, metrics)
     a.metrics = metrics
-    figdir = run_dir / "figures"
+    folder = RunFolder(run_dir)
+    figdir = folder.figures
     figdir.mkdir(exist_ok=True)
     made = []
     for name, (builder, _) in FIGURES.items():
         builder(a, figdir / name)
         made.append(name)
-    out = run_dir / "report.md"
+    out = folder.report
     out.write_text(report_markdown(metrics, made))
     return out

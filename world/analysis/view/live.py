@@ -255,6 +255,7 @@ class MonitorFeed:
         self.counts: dict[int, tuple[float, float]] = {}
         self.frames = ViewFeed(emit, dt=dt)                  # positions for optional frames
         self.ended = False
+        self.info: tuple | None = None
 
     def _join(self, k: int, vid: int) -> None:
         tr = self.truth.get(k, {}).get(vid)
@@ -296,8 +297,11 @@ class MonitorFeed:
     def record(self, rec: dict) -> None:
         kind = rec.get("kind")
         try:
-            if kind == "info":
+            if kind == "info":          # repeated about once a second: pass on changes only
                 meta = {key: rec[key] for key in ("run_id", "ids", "waypoint", "arrival_radius", "f") if key in rec}
+                if (meta, rec.get("obstacles")) == self.info:
+                    return
+                self.info = (meta, rec.get("obstacles"))
                 self.emit("meta", meta)
                 if rec.get("obstacles") is not None:
                     self.emit("obstacles", obstacle_polys(rec["obstacles"]))
