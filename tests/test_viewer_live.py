@@ -42,14 +42,14 @@ def _start_live(scen: Path, run_dir: Path, source: str = "logs"):
     return proc, url[0], lines
 
 
-def test_live_page_follows_the_running_fleet(tmp_path):
+def test_live_page_follows_the_running_fleet_from_its_logs(tmp_path):
     # 30 s simulated at 3x real time: about 10 s of fleet to watch
     scen = short_scenario(tmp_path / "live.toml", t_max_s=30.0, loss_prob=0.3, mode="realtime", time_warp=3.0)
     run_dir = tmp_path / "live"
     driver = chrome()
     proc = None
     try:
-        proc, url, lines = _start_live(scen, run_dir)
+        proc, url, lines = _start_live(scen, run_dir, source="logs")
         driver.get(url)
         wait_until(driver, "window.viewer && window.viewer.state().n >= 4", 60.0)
         assert proc.poll() is None, "the run ended before the page showed it"   # watched *during* the run
@@ -99,18 +99,15 @@ def test_live_page_follows_the_running_fleet(tmp_path):
 
 
 def test_live_page_from_the_monitor_key_space(tmp_path):
-    """--live-source monitor: the page fed by a best-effort zenoh subscriber on monitor/**; the
-    vehicles are drawn at the world's truth of each tick, and the run equals an unobserved one."""
-    try:
-        import comms.monitor  # noqa: F401
-    except ImportError:
-        pytest.skip("the monitor key space (issue 10, comms/monitor.py) is not in this tree yet")
+    """The default live source of a process fleet: a best-effort zenoh subscriber on monitor/**; the
+    vehicles are drawn at the world's truth of each tick, frames come too, and the run equals an
+    unobserved one."""
     scen = short_scenario(tmp_path / "mon.toml", t_max_s=30.0, loss_prob=0.3, mode="realtime", time_warp=3.0)
     run_dir = tmp_path / "mon"
     driver = chrome()
     proc = None
     try:
-        proc, url, lines = _start_live(scen, run_dir, source="monitor")
+        proc, url, lines = _start_live(scen, run_dir, source="auto")      # a process fleet: monitor
         driver.get(url)
         wait_until(driver, "window.viewer && window.viewer.state().n >= 4", 60.0)
         assert proc.poll() is None, "the run ended before the page showed it"
@@ -129,6 +126,12 @@ def test_live_page_from_the_monitor_key_space(tmp_path):
             drawn = driver.execute_script("return window.viewer.drawn()")
             checked += check_vehicles(drawn, steps, drawn["t"], estimate=False)
         assert checked >= 4 * 20
+        # frames: the monitor's copies of the rx records (best effort: at most all of them)
+        from world.analysis.rundata import load_run
+        rx = [r for pl in load_run(run_dir).vehicles.values() for r in pl.by_kind.get("rx", [])]
+        frames = driver.execute_script("return window.viewer.state().frames")
+        assert 0.8 * len(rx) <= frames <= len(rx)
+        assert console_errors(driver) == []
     finally:
         driver.quit()
         if proc is not None and proc.poll() is None:

@@ -38,7 +38,8 @@ def monitor_record(agent, k: int) -> dict:
     for p in agent.peers.ids():
         b = agent.peers.beliefs[p]
         peers.append({"id": int(p), "pos": [float(b.state[0]), float(b.state[1])],
-                      "var": float(np.trace(b.cov[:2, :2])), "age": float(agent.t - b.t_source)})
+                      "var": float(np.trace(b.cov[:2, :2])), "age": float(agent.t - b.t_source),
+                      "cov": [float(b.cov[0, 0]), float(b.cov[0, 1]), float(b.cov[1, 1])]})
     c = agent.counts
     return {"vehicle": agent.id, "k": k, "t": agent.t, "xhat": agent.ukf.x, "P_diag": np.diag(P),
             "P_xy": P[np.ix_([S.X, S.Y], [S.X, S.Y])].ravel(), "peers": peers, "tx": c.get("tx", 0),
@@ -58,7 +59,8 @@ class VehicleNode(ProcessShell):
         self.id = vid
         self.run_dir = Path(run_dir)
         self.ready_s = ready_s
-        self.agent = VehicleAgent(scenario, vid, log=self.log.write)
+        self.frames: list[dict] = []     # this tick's rx records, for the monitor record (viewers)
+        self.agent = VehicleAgent(scenario, vid, log=self._log)
         self.ticks: dict[int, object] = {}
         self.sensing: dict[int, object] = {}
         self.estimates: dict[int, dict[int, object]] = {}   # sender -> seq -> Estimate
@@ -129,6 +131,12 @@ class VehicleNode(ProcessShell):
                 return
             self._run_tick(tick)
 
+    def _log(self, kind: str, **fields) -> None:
+        """The agent's log; its ``rx`` records are also kept for this tick's monitor record."""
+        if kind == "rx":
+            self.frames.append(dict(fields))
+        self.log.write(kind, **fields)
+
     def _run_tick(self, tick) -> None:
         del self.ticks[tick.k]
         if tick.stop:
@@ -157,7 +165,8 @@ class VehicleNode(ProcessShell):
         if tick.k % self.telemetry_every == 0:
             self.pub_tel.put(encode(Telemetry(sender=self.id, k=tick.k, t=agent.t, fields=agent.telemetry()),
                                     self.secret))
-        self.pub_mon.put(monitor.encode("vehicle", **monitor_record(agent, tick.k)))
+        self.pub_mon.put(monitor.encode("vehicle", **monitor_record(agent, tick.k), frames=self.frames))
+        self.frames = []
         self.next_k = tick.k + 1
         for k in [k for k in self.sensing if k < self.next_k]:
             del self.sensing[k]

@@ -50,8 +50,8 @@ def cmd_run(args) -> int:
         return 2
     if args.live:
         from world.analysis.view.live import live_run
-        record = live_run(scenario, run_dir, runner, port=args.port, hold_s=args.live_hold,
-                          source=args.live_source,
+        source = args.live_source if args.live_source != "auto" else ("logs" if args.inprocess else "monitor")
+        record = live_run(scenario, run_dir, runner, port=args.port, hold_s=args.live_hold, source=source,
                           announce=lambda url: print(f"auvfleet: live view at {url}", file=sys.stderr, flush=True))
     else:
         record = runner(scenario, run_dir)
@@ -170,8 +170,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--live", action="store_true",
                    help="serve a live view of the run on http://127.0.0.1:PORT/ while it runs")
     p.add_argument("--port", type=int, default=0, help="--live: loopback port (default: a free one)")
-    p.add_argument("--live-source", choices=("logs", "monitor"), default="logs",
-                   help="--live: follow the run folder's logs (default, everything) or the zenoh monitor keys")
+    p.add_argument("--live-source", choices=("auto", "monitor", "logs"), default="auto",
+                   help="--live: the zenoh monitor keys (auto for a process fleet) or the run folder's "
+                        "logs (auto with --inprocess)")
     p.add_argument("--live-hold", type=float, default=0.0,
                    help="--live: keep serving this many seconds after the run (the page keeps its data anyway)")
     p.set_defaults(fn=cmd_run)

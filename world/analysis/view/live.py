@@ -239,12 +239,11 @@ class MonitorFeed:
     """Monitor records (ARCHITECTURE.md, *monitor* key space) in, view events out.
 
     ``info`` gives the header and the map; ``truth`` (world, per tick) and ``vehicle`` (each
-    vehicle shell, per tick) are joined on ``(vehicle, k)`` into one sample row (truth pose +
-    estimate + covariance) with that vehicle's peer beliefs; ``status`` with ``event = "end"`` ends
-    the feed. The monitor carries a peer's position variance only as a trace (``var``), so the
-    ghosts' ellipses are circles of that trace unless a record also carries ``cov`` [xx, xy, yy];
-    it carries frame *counts* (``rx``, ``rx_delivered``), not frames: optional ``frames`` (a list of
-    the log's ``rx`` dicts) are drawn when present."""
+    vehicle shell, per tick) are joined on ``(vehicle, k)`` into one sample row (truth pose at the
+    end of tick k + the estimate and covariance then) with that vehicle's peer beliefs; the
+    ``frames`` of a vehicle record (its tick's ``rx`` log records) become frame rows, placed on the
+    truth track of the ticks (interpolated); ``status`` with ``event = "end"`` ends the feed. A peer
+    without ``cov`` [xx, xy, yy] gets a circle of its trace ``var``."""
 
     def __init__(self, emit, *, dt: float = 1.0) -> None:
         self.emit = emit
@@ -539,9 +538,8 @@ def live_run(scenario, run_dir: Path, runner, *, port: int = 0, dt: float = 1.0,
              source: str = "logs", announce=None) -> dict:
     """Run the fleet with ``runner(scenario, run_dir) -> record`` while serving its live view.
 
-    ``source`` "logs" follows the run folder's logs (every element of the replay, any runner);
-    "monitor" subscribes to the zenoh monitor key space (process runs only; no frame lines unless
-    the monitor carries them). ``announce(url)`` is called once the page is up; after the run, the
+    ``source`` "monitor" subscribes to the zenoh monitor key space (process runs); "logs" follows
+    the run folder's logs (any runner). ``announce(url)`` is called once the page is up; after the run, the
     server stays ``hold_s`` s."""
     if source not in ("logs", "monitor"):
         raise ValueError(f"live source must be 'logs' or 'monitor', got {source!r}")
