@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -193,7 +194,7 @@ def build_view(run_dir: Path, *, dt: float = 1.0, window_s: float = 30.0, linger
         if not grid or t >= grid[-1] + dt - 1e-6:
             grid.append(t)
     index = {t: k for k, t in enumerate(grid)}
-    samples = [{"t": t, "v": {}, "p": {}} for t in grid]
+    samples: list[dict[str, Any]] = [{"t": t, "v": {}, "p": {}} for t in grid]
     for vid, s in a.series.items():
         for rec in s.rows:
             k = index.get(round(float(rec["t"]), 6))
@@ -216,7 +217,7 @@ def build_view(run_dir: Path, *, dt: float = 1.0, window_s: float = 30.0, linger
     fm = np.asarray([np.nan if v is None else v for v in fs["mean"]], float)
     formation = [(_r(fm[k], 4) if 0 <= k < len(fm) else None)
                  for k in (np.searchsorted(ft, tg + 1e-6, side="right") - 1)] if len(ft) else [None] * len(tg)
-    doc = {"meta": meta_from(a, run_dir, dt=dt, linger_s=linger_s),
+    doc: dict[str, Any] = {"meta": meta_from(a, run_dir, dt=dt, linger_s=linger_s),
            "obstacles": obstacle_polys(a.ctx.obstacle_dicts),
            "samples": samples, "frames": frames,
            "series": {"t": grid, "formation": formation, "aoi": aoi,

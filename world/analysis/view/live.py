@@ -548,15 +548,18 @@ def live_run(scenario, run_dir: Path, runner, *, port: int = 0, dt: float = 1.0,
     server = LiveServer(dict(meta, source=source), port=port, obstacles=obstacles).start()
     stop = threading.Event()
     monitor: list = []
+    feed: ViewFeed | MonitorFeed
     if source == "logs":
-        feed: ViewFeed | MonitorFeed = ViewFeed(server.emit, dt=dt)
-        feed.set_channel(meta["channel"])
-        tail = LogTail(run_dir, feed).start()
+        log_feed = ViewFeed(server.emit, dt=dt)
+        log_feed.set_channel(meta["channel"])
+        tail = LogTail(run_dir, log_feed).start()
+        feed = log_feed
     else:
-        feed = MonitorFeed(server.emit, dt=dt)
-        feed.frames.set_channel(meta["channel"])
-        threading.Thread(target=_monitor_when_ready, args=(scenario, run_dir, feed, stop, monitor),
+        mon_feed = MonitorFeed(server.emit, dt=dt)
+        mon_feed.frames.set_channel(meta["channel"])
+        threading.Thread(target=_monitor_when_ready, args=(scenario, run_dir, mon_feed, stop, monitor),
                          name="view-monitor-connect", daemon=True).start()
+        feed = mon_feed
     if announce is not None:
         announce(server.url)
     record: dict = {}
