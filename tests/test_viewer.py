@@ -243,3 +243,18 @@ def test_browser_tests_say_why_they_skip(monkeypatch):
     monkeypatch.delenv("AUVFLEET_CHROMEDRIVER", raising=False)
     _, _, reason = browser_util.find_browser()
     assert "chromium" in reason and "make browser" in reason
+
+
+@pytest.mark.unit
+def test_live_port_taken_is_a_one_line_error(tmp_path, capsys):
+    import socket
+    from world.runtime.cli import main
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        s.listen()
+        port = s.getsockname()[1]
+        code = main(["run", "sim1", "--live", "--port", str(port), "--inprocess", "--out", str(tmp_path / "r")])
+    assert code == 2
+    err = capsys.readouterr().err.strip().splitlines()[-1]
+    assert err.startswith("error: cannot serve the live view on 127.0.0.1:") and str(port) in err
+    assert not any((tmp_path / "r" / "logs").glob("*.msgpack"))      # nothing ran

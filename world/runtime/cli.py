@@ -49,10 +49,15 @@ def cmd_run(args) -> int:
         print("error: --live-source monitor needs a zenoh fleet (not --inprocess)", file=sys.stderr)
         return 2
     if args.live:
-        from world.analysis.view.live import live_run
+        from world.analysis.view.live import LiveViewError, live_run
         source = args.live_source if args.live_source != "auto" else ("logs" if args.inprocess else "monitor")
-        record = live_run(scenario, run_dir, runner, port=args.port, hold_s=args.live_hold, source=source,
-                          announce=lambda url: print(f"auvfleet: live view at {url}", file=sys.stderr, flush=True))
+        try:
+            record = live_run(scenario, run_dir, runner, port=args.port, hold_s=args.live_hold, source=source,
+                              announce=lambda url: print(f"auvfleet: live view at {url}", file=sys.stderr,
+                                                         flush=True))
+        except LiveViewError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
     else:
         record = runner(scenario, run_dir)
     from world.runtime.outcome import death_line, exit_code

@@ -47,6 +47,10 @@ from world.analysis.view.page import render_page
 LOOPBACK = "127.0.0.1"
 
 
+class LiveViewError(RuntimeError):
+    """The live view cannot be served (e.g. the port is taken); nothing was started."""
+
+
 def meta_for_scenario(scenario, *, run_id=None, mode=None, dt: float = 1.0, linger_s: float = 2.0) -> dict:
     """The page header and map facts of a scenario (what the replay reads from the run folder)."""
     try:
@@ -545,7 +549,10 @@ def live_run(scenario, run_dir: Path, runner, *, port: int = 0, dt: float = 1.0,
         raise ValueError(f"live source must be 'logs' or 'monitor', got {source!r}")
     meta = meta_for_scenario(scenario, dt=dt)
     obstacles = obstacle_polys([ob.to_dict() for ob in scenario.obstacles])
-    server = LiveServer(dict(meta, source=source), port=port, obstacles=obstacles).start()
+    try:
+        server = LiveServer(dict(meta, source=source), port=port, obstacles=obstacles).start()
+    except OSError as exc:
+        raise LiveViewError(f"cannot serve the live view on {LOOPBACK}:{port}: {exc.strerror or exc}") from None
     stop = threading.Event()
     monitor: list = []
     feed: ViewFeed | MonitorFeed
