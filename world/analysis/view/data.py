@@ -36,7 +36,8 @@ from typing import Any
 
 import numpy as np
 
-from world.analysis.view._compat import analyze, obstacle_outline, plain
+from world.analysis.metrics import analyze, plain
+from world.analysis.report import obstacle_outline
 
 VIEW_SCHEMA = 1
 IX, IY, IPSI = 6, 7, 11
