@@ -171,3 +171,40 @@ def test_screenshot_is_a_drawing(page, run_dir):
     page.execute_script("window.viewer.select(0)")
     set_slider(page, int(n * 0.8))
     assert_drawing(page, "replay.png")
+
+
+def test_a_lost_vehicle_is_marked_where_it_was_last_seen(run_dir, tmp_path):
+    """A vehicle whose log ends early and that the world declared dead: a cross and 'lost' at its
+    last logged position after its death, nothing before."""
+    import shutil
+
+    from comms.runlog import LogWriter
+    from world.analysis.view import write_view
+    d = tmp_path / "lost"
+    shutil.copytree(run_dir, d)
+    p = d / "logs" / "vehicle-3.msgpack"
+    keep = [r for r in _records(p) if r.get("kind") != "step" or r["t"] <= 12.0]
+    p.unlink()
+    with LogWriter(p) as w:
+        for r in keep:
+            w.write(r.pop("kind"), **r)
+    with LogWriter(d / "logs" / "world.msgpack") as w:
+        w.write("death", vehicle=3, k=12, t=13.0, reason="liveliness lost")
+    out = write_view(d)
+    driver = chrome()
+    try:
+        driver.get(out.resolve().as_uri())
+        wait_until(driver, "window.viewer && window.viewer.state().n > 0")
+        driver.execute_script("window.viewer.setTime(10.0)")
+        assert driver.execute_script("return window.viewer.drawn().lost") == []
+        driver.execute_script("window.viewer.setTime(30.0)")
+        drawn = driver.execute_script("return window.viewer.drawn()")
+        assert drawn["lost"] == ["3"] and "3" not in drawn["vehicles"]
+        assert console_errors(driver) == []
+    finally:
+        driver.quit()
+
+
+def _records(path):
+    from comms.runlog import read_records
+    return read_records(path).records

@@ -6,7 +6,8 @@ Server-Sent Events, see :mod:`world.analysis.view.live`) and the video writer
 in metres, angles in radians, times in seconds of simulated time::
 
     meta      {name, seed, run_id, mode, status, stop_reason, t_end, f, waypoint [x, y],
-               arrival_radius, sonar_range, channel {...}, ids [...], dt, linger_s, live}
+               arrival_radius, sonar_range, channel {...}, ids [...], dt, linger_s, live,
+               delivered_ratio, style {palette, reasons, extra}, deaths {"<id>": {t, reason}}}
     obstacles [[[x, y], ...], ...]                 outline polygon of every obstacle
     samples   [{"t": t,
                 "v": {"<id>": [x, y, psi, xh, yh, psih, Pxx, Pxy, Pyy]},     truth, estimate, cov
@@ -167,7 +168,8 @@ def meta_from(a, run_dir: Path, *, dt: float, linger_s: float, live: bool = Fals
                   "t_end": run.get("t_end_s"), "f": ctx.f, "waypoint": [float(v) for v in ctx.waypoint],
                   "arrival_radius": ctx.arrival_radius, "sonar_range": sonar, "channel": ctx.channel,
                   "ids": list(a.truth.ids), "dt": dt, "linger_s": linger_s, "live": live,
-                  "delivered_ratio": m.get("scalars", {}).get("delivered_ratio"), "style": STYLE})
+                  "delivered_ratio": m.get("scalars", {}).get("delivered_ratio"), "style": STYLE,
+                  "deaths": {v: d["death"] for v, d in m.get("vehicles", {}).items() if d.get("death")}})
 
 
 def obstacle_polys(obstacle_dicts) -> list:

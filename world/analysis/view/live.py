@@ -83,6 +83,7 @@ class ViewFeed:
         self.n_frames = 0
         self.n_delivered = 0
         self.world_end: dict | None = None
+        self.deaths: dict[str, dict] = {}
 
     def set_channel(self, channel: dict) -> None:
         self.sound_speed = _sound_speed(channel)
@@ -131,6 +132,9 @@ class ViewFeed:
                                                        for d in rec["obstacles"]]))
             elif kind == "world_end":
                 self.world_end = rec
+            elif kind == "death" and rec.get("vehicle") is not None:
+                self.deaths[str(rec["vehicle"])] = {"t": rec.get("t"), "reason": rec.get("reason")}
+                self.emit("meta", {"deaths": dict(self.deaths)})
             return
         try:
             vid = int(source)
@@ -259,6 +263,7 @@ class MonitorFeed:
         self.frames = ViewFeed(emit, dt=dt)                  # positions for optional frames
         self.ended = False
         self.info: tuple | None = None
+        self.deaths: dict[str, dict] = {}
 
     def _join(self, k: int, vid: int) -> None:
         tr = self.truth.get(k, {}).get(vid)
@@ -300,7 +305,10 @@ class MonitorFeed:
     def record(self, rec: dict) -> None:
         kind = rec.get("kind")
         try:
-            if kind == "info":          # repeated about once a second: pass on changes only
+            if kind == "death":
+                self.deaths[str(int(rec["vehicle"]))] = {"t": rec.get("t"), "reason": rec.get("reason")}
+                self.emit("meta", {"deaths": dict(self.deaths)})
+            elif kind == "info":          # repeated about once a second: pass on changes only
                 meta = {key: rec[key] for key in ("run_id", "ids", "waypoint", "arrival_radius", "f") if key in rec}
                 if (meta, rec.get("obstacles")) == self.info:
                     return
