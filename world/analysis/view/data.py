@@ -137,7 +137,7 @@ def delivered_window(frames: list[list], t: np.ndarray, window_s: float) -> list
     hi = np.searchsorted(ts, t + 1e-9, side="right")
     lo = np.searchsorted(ts, t - window_s + 1e-9, side="right")
     n = hi - lo
-    return [(_r((c[h] - c[l]) / k, 4) if k else None) for h, l, k in zip(hi, lo, n)]
+    return [(_r((c[h] - c[lo_]) / k, 4) if k else None) for h, lo_, k in zip(hi, lo, n)]
 
 
 def _sound_speed(channel: dict) -> float:
