@@ -33,6 +33,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from vehicle import kernels
 from vehicle.control import Command
 from vehicle.guidance.params import GuidanceParams
 
@@ -262,7 +263,17 @@ def park(f_par, f_perp, u_prev, params: GuidanceParams):
 
 
 def condition(f, u_prev: float, psi_prev: float, r_prev: float, params: GuidanceParams) -> Command:
-    """Clamp the global-frame force f (2,) (from total_force) and form c = [udot_c u_c r_c psi_c]."""
+    """Clamp the global-frame force f (2,) (from total_force) and form c = [udot_c u_c r_c psi_c].
+
+    Runs the compiled kernel (vehicle.kernels.guidance) unless AUVFLEET_KERNELS=numpy."""
+    if kernels.compiled():
+        from vehicle.kernels.guidance import call_condition
+        return call_condition(f, u_prev, psi_prev, r_prev, params)
+    return condition_reference(f, u_prev, psi_prev, r_prev, params)
+
+
+def condition_reference(f, u_prev: float, psi_prev: float, r_prev: float, params: GuidanceParams) -> Command:
+    """The readable numpy implementation of :func:`condition` (the kernels' oracle)."""
     f_par, f_perp = heading_frame(np.asarray(f, dtype=float).reshape(2), psi_prev)
     if params.park_force > 0:
         f_par, f_perp = park(f_par, f_perp, u_prev, params)

@@ -12,6 +12,7 @@ from typing import Iterable, Optional
 
 import numpy as np
 
+from vehicle import kernels
 from vehicle.guidance.lattice import lattice_forces
 from vehicle.guidance.params import GuidanceParams
 from vehicle.guidance.potentials import obstacle_force, waypoint_force
@@ -71,7 +72,20 @@ def total_force_batch(positions, velocities, waypoint, obstacles: Iterable[Obsta
     ``waypoint`` (2,) or None; ``obstacles`` a sequence of obstacles or a :class:`PackedObstacles`
     (pack once with ``pack_obstacles`` when calling often). Non-finite peer rows, or rows where
     ``peer_valid`` (N, M) is False, are ignored. Returns (f (N, 2), ForceParts of (N, 2) arrays).
+    Runs the compiled kernel (vehicle.kernels.guidance) unless AUVFLEET_KERNELS=numpy.
     """
+    if kernels.compiled():
+        from vehicle.kernels.guidance import call_total_force_batch
+        return call_total_force_batch(positions, velocities, waypoint, obstacles, peer_positions,
+                                      params, peer_valid)
+    return total_force_batch_reference(positions, velocities, waypoint, obstacles, peer_positions,
+                                       params, peer_valid)
+
+
+def total_force_batch_reference(positions, velocities, waypoint,
+                                obstacles: Iterable[Obstacle] | PackedObstacles, peer_positions,
+                                params: GuidanceParams, peer_valid=None):
+    """The readable numpy implementation of :func:`total_force_batch` (the kernels' oracle)."""
     x = np.asarray(positions, dtype=float)
     v = np.asarray(velocities, dtype=float)
     packed = pack_obstacles(obstacles)
@@ -102,11 +116,15 @@ def total_force(position, velocity, waypoint: Optional[np.ndarray],
     """f_i (2,) at one vehicle and its ForceParts (each (2,)); see :func:`total_force_batch`.
 
     position, velocity (2,); waypoint (2,) or None; peer_positions (M, 2) (M may be 0).
+    Runs the compiled kernel (vehicle.kernels.guidance) unless AUVFLEET_KERNELS=numpy.
     """
+    if kernels.compiled():
+        from vehicle.kernels.guidance import call_total_force
+        return call_total_force(position, velocity, waypoint, obstacles, peer_positions, params)
     x = np.asarray(position, dtype=float).reshape(1, 2)
     v = np.asarray(velocity, dtype=float).reshape(1, 2)
     peers = np.asarray(peer_positions, dtype=float).reshape(1, -1, 2)
-    f, parts = total_force_batch(x, v, waypoint, obstacles, peers, params)
+    f, parts = total_force_batch_reference(x, v, waypoint, obstacles, peers, params)
     single = ForceParts(**{k: getattr(parts, k)[0] for k in
                            ("obstacles", "rotor", "waypoint", "vertices", "peers", "damping")})
     return f[0], single

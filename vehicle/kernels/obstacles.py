@@ -1,0 +1,191 @@
+"""Compiled obstacle geometry (sec. 5.1): signed distance and outward normal, one point at a time.
+
+Oracle: ``comms/obstacles.py`` (``circle_distance_normal``, ``rectangle_distance_normal``,
+``ellipse_distance_normal``); the kernels below repeat its arithmetic scalar by scalar, so they
+agree to rounding (tests/test_kernels_guidance.py, 1e-12 relative).
+
+Obstacles are packed once per tick into a float array (K, NCOL) by :func:`pack_obstacle_array`:
+row ``[kind, cx, cy, p1, p2, heading, cos(heading), sin(heading)]`` with ``kind`` 0 circle
+(p1 = radius), 1 rectangle (p1, p2 = half_length, half_breadth), 2 ellipse (p1, p2 = semi_major,
+semi_minor).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+KIND_CIRCLE = 0
+KIND_RECTANGLE = 1
+KIND_ELLIPSE = 2
+NCOL = 8
+
+# bisection steps for the ellipse root (same count as the oracle)
+ELLIPSE_BISECTIONS = 64
+
+
+def pack_obstacle_array(obstacles) -> np.ndarray:
+    """Obstacles (Circle / Rectangle / Ellipse, any order) -> float array (K, NCOL), same order."""
+    rows = []
+    for o in obstacles:
+        kind = type(o).__name__
+        if kind == "Circle":
+            rows.append((KIND_CIRCLE, o.center[0], o.center[1], o.radius, 0.0, 0.0, 1.0, 0.0))
+        elif kind == "Rectangle":
+            h = o.heading
+            rows.append((KIND_RECTANGLE, o.center[0], o.center[1], o.half_length, o.half_breadth, h,
+                         math.cos(h), math.sin(h)))
+        elif kind == "Ellipse":
+            h = o.heading
+            rows.append((KIND_ELLIPSE, o.center[0], o.center[1], o.semi_major, o.semi_minor, h,
+                         math.cos(h), math.sin(h)))
+        else:
+            raise TypeError(f"not an obstacle: {o!r}")
+    out = np.array(rows, dtype=np.float64).reshape(-1, NCOL)
+    return np.ascontiguousarray(out)
+
+
+@njit(cache=True)
+def circle_dn(px, py, cx, cy, radius):
+    """(d, nx, ny) of a circle (eqs. 46-47); the normal at the exact centre is (1, 0)."""
+    dx = px - cx
+    dy = py - cy
+    rho = math.hypot(dx, dy)
+    d = rho - radius  # eq. 46
+    if rho > 0.0:
+        return d, dx / rho, dy / rho  # eq. 47
+    return d, 1.0, 0.0
+
+
+@njit(cache=True)
+def rectangle_dn(px, py, cx, cy, half_length, half_breadth, c, s):
+    """(d, nx, ny) of a rotated rectangle (eqs. 48-49, the oracle's convention)."""
+    dx = px - cx
+    dy = py - cy
+    lx = c * dx + s * dy
+    ly = -s * dx + c * dy
+    sx = -1.0 if lx < 0.0 else 1.0
+    sy = -1.0 if ly < 0.0 else 1.0
+    qx = abs(lx) - half_length
+    qy = abs(ly) - half_breadth
+    ox = max(qx, 0.0)
+    oy = max(qy, 0.0)
+    d_out = math.hypot(ox, oy)
+    if d_out > 0.0:
+        d = d_out
+        nx = ox / d_out
+        ny = oy / d_out
+    else:
+        d = max(qx, qy)
+        if qx >= qy:
+            nx, ny = 1.0, 0.0
+        else:
+            nx, ny = 0.0, 1.0
+    nx *= sx
+    ny *= sy
+    return d, c * nx - s * ny, s * nx + c * ny
+
+
+@njit(cache=True)
+def _ellipse_root(r0, z0, z1, g):
+    """Root s of (r0 z0/(s+r0))^2 + (z1/(s+1))^2 - 1 by bisection (the oracle's bracket)."""
+    n0 = r0 * z0
+    s0 = z1 - 1.0
+    s1 = 0.0 if g < 0.0 else math.hypot(n0, z1) - 1.0
+    for _ in range(ELLIPSE_BISECTIONS):
+        s = 0.5 * (s0 + s1)
+        ratio0 = n0 / (s + r0)
+        ratio1 = z1 / (s + 1.0)
+        gs = ratio0 * ratio0 + ratio1 * ratio1 - 1.0
+        if gs > 0.0:
+            s0 = s
+        else:
+            s1 = s
+    return 0.5 * (s0 + s1)
+
+
+@njit(cache=True)
+def ellipse_dn(px, py, cx, cy, a, b, c, s):
+    """(d, nx, ny) of a rotated ellipse (eqs. 50-60): closest point, normal = gradient there."""
+    dx = px - cx
+    dy = py - cy
+    lx = c * dx + s * dy
+    ly = -s * dx + c * dy
+    y0 = abs(lx)
+    y1 = abs(ly)
+    if y0 > 0.0 and y1 > 0.0:
+        z0 = y0 / a
+        z1 = y1 / b
+        g = z0 * z0 + z1 * z1 - 1.0
+        r0 = (a / b) * (a / b)
+        if g == 0.0:
+            x0 = y0
+            x1 = y1
+        else:
+            sr = _ellipse_root(r0, z0, z1, g)
+            x0 = r0 * y0 / (sr + r0)  # eq. 54 with t = s e1^2
+            x1 = y1 / (sr + 1.0)
+    elif y1 > 0.0:  # on the minor axis: the co-vertex
+        x0 = 0.0
+        x1 = b
+    else:  # on the major axis: interior medial segment or the vertex
+        numer0 = a * y0
+        denom0 = a * a - b * b
+        if numer0 < denom0:
+            xde0 = numer0 / (denom0 if denom0 > 0.0 else 1.0)
+            x0 = a * xde0
+            x1 = b * math.sqrt(max(1.0 - xde0 * xde0, 0.0))
+        else:
+            x0 = a
+            x1 = 0.0
+    dist = math.hypot(x0 - y0, x1 - y1)
+    qa = lx / a
+    qb = ly / b
+    d = -dist if qa * qa + qb * qb < 1.0 else dist
+    ex = x0 * (-1.0 if lx < 0.0 else 1.0)
+    ey = x1 * (-1.0 if ly < 0.0 else 1.0)
+    gx = ex / (a * a)  # eq. 60
+    gy = ey / (b * b)
+    norm = math.sqrt(gx * gx + gy * gy)
+    nx = gx / norm
+    ny = gy / norm
+    return d, c * nx - s * ny, s * nx + c * ny
+
+
+@njit(cache=True)
+def obstacle_dn(px, py, row):
+    """(d, nx, ny) of one packed obstacle row."""
+    kind = int(row[0])
+    if kind == KIND_CIRCLE:
+        return circle_dn(px, py, row[1], row[2], row[3])
+    if kind == KIND_RECTANGLE:
+        return rectangle_dn(px, py, row[1], row[2], row[3], row[4], row[6], row[7])
+    return ellipse_dn(px, py, row[1], row[2], row[3], row[4], row[6], row[7])
+
+
+@njit(cache=True)
+def distance_normal_into(px, py, obs, d_out, n_out):
+    """All K packed obstacles at one point: d_out (K,), n_out (K, 2) filled in place."""
+    for k in range(obs.shape[0]):
+        d, nx, ny = obstacle_dn(px, py, obs[k])
+        d_out[k] = d
+        n_out[k, 0] = nx
+        n_out[k, 1] = ny
+
+
+@njit(cache=True)
+def distance_normal_points(points, obs):
+    """All K packed obstacles at N points: d (N, K), n (N, K, 2)."""
+    n_pts = points.shape[0]
+    k_obs = obs.shape[0]
+    d = np.empty((n_pts, k_obs))
+    n = np.empty((n_pts, k_obs, 2))
+    for i in range(n_pts):
+        distance_normal_into(points[i, 0], points[i, 1], obs, d[i], n[i])
+    return d, n
+
+
+__all__ = ["KIND_CIRCLE", "KIND_RECTANGLE", "KIND_ELLIPSE", "NCOL", "pack_obstacle_array",
+           "circle_dn", "rectangle_dn", "ellipse_dn", "obstacle_dn", "distance_normal_into",
+           "distance_normal_points"]
