@@ -9,6 +9,9 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -17,15 +20,26 @@ from config.seeding import rng
 from vehicle import kernels
 from vehicle.guidance import conditioning as cond
 from vehicle.guidance import potentials as pot
-from vehicle.guidance.field import (total_force, total_force_batch, total_force_batch_reference,
-                                    waypoint_reference)
+from vehicle.guidance.field import (
+    total_force,
+    total_force_batch,
+    total_force_batch_reference,
+    waypoint_reference,
+)
 from vehicle.guidance.lattice import lattice_forces, lattice_potential
 from vehicle.guidance.params import GuidanceParams
 from vehicle.guidance.rotor import rotor_forces
 from vehicle.kernels import guidance as kg
 from vehicle.kernels import obstacles as ko
-from world.obstacles import (Circle, Ellipse, Rectangle, circle_distance_normal,
-                             ellipse_distance_normal, pack_obstacles, rectangle_distance_normal)
+from world.obstacles import (
+    Circle,
+    Ellipse,
+    Rectangle,
+    circle_distance_normal,
+    ellipse_distance_normal,
+    pack_obstacles,
+    rectangle_distance_normal,
+)
 
 pytestmark = pytest.mark.unit
 
@@ -323,11 +337,14 @@ def test_wrap_angle_kernel_matches_oracle():
 # ---------------------------------------------------------------------------------------------
 # the switch
 
-def test_backend_switch_rejects_unknown_values(monkeypatch):
-    monkeypatch.setenv(kernels.ENV_VAR, "fortran")
-    with pytest.raises(ValueError, match="AUVFLEET_KERNELS"):
-        kernels._from_env()
-    monkeypatch.setenv(kernels.ENV_VAR, "NumPy")
-    assert kernels._from_env() == "numpy"
+def test_backend_switch_rejects_unknown_values():
+    env = {**os.environ, "AUVFLEET_KERNELS": "fortran"}
+    out = subprocess.run([sys.executable, "-c", "import vehicle.kernels"], env=env, capture_output=True, check=False,
+                         text=True)
+    assert out.returncode != 0 and "AUVFLEET_KERNELS must be one of" in out.stderr
+    env["AUVFLEET_KERNELS"] = "numpy"
+    out = subprocess.run([sys.executable, "-c", "import vehicle.kernels as k; print(k.backend())"],
+                         env=env, capture_output=True, text=True, check=False)
+    assert out.stdout.strip() == "numpy"
     with pytest.raises(ValueError):
         kernels.set_backend("cuda")

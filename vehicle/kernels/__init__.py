@@ -1,53 +1,41 @@
-"""Compiled hot path (issue 13): numba kernels behind the readable numpy functions.
+"""Compiled (numba) kernels of the hot path (issue 13).
 
-The numpy implementations stay where they are (``vehicle.dynamics``, ``vehicle.guidance``,
-``comms.obstacles`` ...) as the test oracle; the kernels here replace their inner math behind the
-same public functions, so callers do not change. Every kernel is ``njit(cache=True)`` and takes
-only floats and float arrays (no Python objects inside).
+Every kernel here has a readable numpy twin where the model lives (``vehicle.dynamics.derivative``,
+``vehicle.integrator.rk4_step``, ``vehicle.estimation.ukf.SPUKF``...), which is the test oracle:
+``tests/test_kernels_*.py`` check compiled == reference to 1e-12 relative on random inputs.
+The public functions dispatch to the kernels; callers do not change.
 
-Switch: the environment variable ``AUVFLEET_KERNELS`` selects the path for the whole process (and
-its children, which inherit the environment): ``numba`` (default) or ``numpy`` (the oracle, for
-comparisons and debugging). Tests flip it in-process with :func:`set_backend`.
+Backend: ``AUVFLEET_KERNELS=numpy`` in the environment selects the numpy reference everywhere
+(``numba``, the default, the compiled kernels). The choice is read once, at import; child processes
+inherit it. ``set_backend`` switches it at run time (tests, benchmarks).
 
-Cache: numba writes the compiled machine code next to the sources (``vehicle/kernels/__pycache__``,
-``*.nbi``/``*.nbc``); a fresh clone compiles each kernel on its first call (seconds, once) and later
-processes load it from there. ``NUMBA_CACHE_DIR`` moves it (e.g. for a read-only install).
+Kernels are ``njit(cache=True)``: the first use on a fresh clone compiles them (a few seconds) and
+writes the machine code to ``__pycache__`` next to this package's sources; later processes load it.
 """
 from __future__ import annotations
 
 import os
 
-ENV_VAR = "AUVFLEET_KERNELS"
 BACKENDS = ("numba", "numpy")
-
-
-def _from_env() -> str:
-    value = os.environ.get(ENV_VAR, "numba").strip().lower() or "numba"
-    if value not in BACKENDS:
-        raise ValueError(f"{ENV_VAR} must be one of {BACKENDS}, got {value!r}")
-    return value
-
-
-_backend = _from_env()
+_backend = os.environ.get("AUVFLEET_KERNELS", "numba").strip().lower() or "numba"
+if _backend not in BACKENDS:
+    raise ValueError(f"AUVFLEET_KERNELS must be one of {BACKENDS}, got {_backend!r}")
 
 
 def backend() -> str:
-    """The active path: ``"numba"`` (compiled kernels) or ``"numpy"`` (the readable oracle)."""
+    """The active backend: ``"numba"`` (compiled kernels) or ``"numpy"`` (the reference)."""
     return _backend
 
 
 def compiled() -> bool:
-    """True when the compiled kernels are in use."""
+    """True when the public functions run the compiled kernels."""
     return _backend == "numba"
 
 
 def set_backend(name: str) -> str:
-    """Select the path in this process (tests, benchmarks); returns the previous one."""
+    """Select the backend for this process; returns the previous one."""
     global _backend
     if name not in BACKENDS:
-        raise ValueError(f"kernel backend must be one of {BACKENDS}, got {name!r}")
-    previous, _backend = _backend, name
-    return previous
-
-
-__all__ = ["ENV_VAR", "BACKENDS", "backend", "compiled", "set_backend"]
+        raise ValueError(f"backend must be one of {BACKENDS}, got {name!r}")
+    prev, _backend = _backend, name
+    return prev

@@ -401,8 +401,7 @@ def envelope(u_prev, r_prev, p):
     r = r_prev
     rho_hi = min(p[P_U_MAX], u + T * p[P_UDOT_MAX])  # eqs. 85, 86
     rho_lo_rate = max(u - T * p[P_UDOT_MAX], 0.0)  # eq. 86
-    if rho_lo_rate > rho_hi:
-        rho_hi = rho_lo_rate
+    rho_hi = max(rho_hi, rho_lo_rate)  # overspeed: the rate limit wins
     rho_lo = max(rho_lo_rate, min(p[P_U_MIN], rho_hi))
     th_lo_88 = T * r - T * T * p[P_RDOT_MAX]  # eq. 88
     th_hi_88 = T * r + T * T * p[P_RDOT_MAX]
@@ -570,7 +569,7 @@ def turn_around(f_par, f_perp, u_prev, r_prev, p):
 def command_from_clamped(f_par, f_perp, u_prev, psi_prev, r_prev, p):
     """(udot_c, u_c, r_c, psi_c) from an admissible heading-frame f (eqs. 81-84)."""
     T = p[P_T]
-    rho_lo, rho_hi, th_lo, th_hi = envelope(u_prev, r_prev, p)
+    _, _, th_lo, th_hi = envelope(u_prev, r_prev, p)
     u = max(u_prev, 0.0)
     vp = u + T * f_par
     vq = T * f_perp
@@ -647,7 +646,12 @@ def obstacle_array(obstacles) -> np.ndarray:
 
 
 def _from_packed(packed) -> np.ndarray:
-    from vehicle.kernels.obstacles import KIND_CIRCLE, KIND_ELLIPSE, KIND_RECTANGLE, NCOL
+    from vehicle.kernels.obstacles import (
+        KIND_CIRCLE,
+        KIND_ELLIPSE,
+        KIND_RECTANGLE,
+        NCOL,
+    )
 
     rows = []
     c, r = packed.circles

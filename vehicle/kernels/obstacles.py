@@ -186,6 +186,16 @@ def distance_normal_points(points, obs):
     return d, n
 
 
-__all__ = ["KIND_CIRCLE", "KIND_RECTANGLE", "KIND_ELLIPSE", "NCOL", "pack_obstacle_array",
-           "circle_dn", "rectangle_dn", "ellipse_dn", "obstacle_dn", "distance_normal_into",
-           "distance_normal_points"]
+__all__ = [
+    "KIND_CIRCLE",
+    "KIND_ELLIPSE",
+    "KIND_RECTANGLE",
+    "NCOL",
+    "circle_dn",
+    "distance_normal_into",
+    "distance_normal_points",
+    "ellipse_dn",
+    "obstacle_dn",
+    "pack_obstacle_array",
+    "rectangle_dn",
+]
