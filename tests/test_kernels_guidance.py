@@ -120,6 +120,33 @@ def test_distance_normal_kernel_matches_oracle(kind):
     assert n_checked > 10000
 
 
+def test_ellipse_kernel_robust_like_the_oracle():
+    """Issue 11's hard cases: next to the major axis, on the axes, the centre, up to 1000:1."""
+    import world.obstacles as oracle
+
+    assert ko.ELLIPSE_BISECTIONS == oracle._ELLIPSE_BISECTIONS
+    g = rng(13, "kernels", "ellipse-hard")
+    for a, b, h in ((45.0, 17.0, 0.0), (100.0, 5.0, 0.3), (1000.0, 1.0, -1.2), (50.0, 50.0, 0.4),
+                    (7.0, 6.999999, 2.0)):
+        o = Ellipse((3.0, -2.0), a, b, h)
+        t = g.uniform(-1.5 * a, 1.5 * a, 300)
+        off = np.concatenate([[0.0, 1e-300, 5e-324, 1e-16, -1e-16], g.choice([1e-12, 1e-9, 1e-6], 295)]) * b
+        local = np.concatenate([np.stack((t, off), -1), np.stack((off, t * b / a), -1),
+                                [[0.0, 0.0], [13.5, 1e-16], [30.0, 0.0], [a, 0.0], [0.0, b]]])
+        c, s_ = math.cos(h), math.sin(h)
+        pts = np.array(o.center) + np.stack((c * local[:, 0] - s_ * local[:, 1],
+                                             s_ * local[:, 0] + c * local[:, 1]), -1)
+        d_ref, n_ref = _oracle_dn(o, pts)
+        d, n = ko.distance_normal_points(pts, ko.pack_obstacle_array([o]))
+        assert np.all(np.isfinite(d)) and np.all(np.isfinite(n))
+        assert_close(d[:, 0], d_ref, scale=a, what=f"{o} distance")
+        assert_close(n[:, 0], n_ref, what=f"{o} normal")
+        assert np.allclose(np.linalg.norm(n[:, 0], axis=-1), 1.0, atol=1e-12)
+    # the issue's reproduction: finite, inside
+    d, nx, ny = ko.ellipse_dn(13.5, 1e-16, 0.0, 0.0, 45.0, 17.0, 1.0, 0.0)
+    assert math.isfinite(d) and d < 0.0 and math.isfinite(nx) and math.isfinite(ny)
+
+
 def test_packed_obstacles_kernel_matches_packed_oracle():
     g = rng(13, "kernels", "packed")
     obs = _random_obstacles(g, 9)

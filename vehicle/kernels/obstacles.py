@@ -21,8 +21,8 @@ KIND_RECTANGLE = 1
 KIND_ELLIPSE = 2
 NCOL = 8
 
-# bisection steps for the ellipse root (same count as the oracle)
-ELLIPSE_BISECTIONS = 64
+# bisection steps for the ellipse root (same count as the oracle, world/obstacles.py)
+ELLIPSE_BISECTIONS = 80
 
 
 def pack_obstacle_array(obstacles) -> np.ndarray:
@@ -88,50 +88,62 @@ def rectangle_dn(px, py, cx, cy, half_length, half_breadth, c, s):
 
 
 @njit(cache=True)
-def _ellipse_root(r0, z0, z1, g):
-    """Root s of (r0 z0/(s+r0))^2 + (z1/(s+1))^2 - 1 by bisection (the oracle's bracket)."""
-    n0 = r0 * z0
-    s0 = z1 - 1.0
-    s1 = 0.0 if g < 0.0 else math.hypot(n0, z1) - 1.0
+def _ellipse_root(n0, rm1, z1, g):
+    """Root u of (n0/(u + rm1))^2 + (z1/u)^2 - 1 (eq. 55 rescaled, u = s + 1), fixed-count bisection.
+
+    The oracle's bracket and steps: [z1, 1] inside, [z1, |(n0, z1)|] outside; geometric split while
+    the bracket is wider than a factor 4, then halving; no early exit.
+    """
+    u0 = z1
+    u1 = 1.0 if g < 0.0 else math.hypot(n0, z1)
     for _ in range(ELLIPSE_BISECTIONS):
-        s = 0.5 * (s0 + s1)
-        ratio0 = n0 / (s + r0)
-        ratio1 = z1 / (s + 1.0)
-        gs = ratio0 * ratio0 + ratio1 * ratio1 - 1.0
-        if gs > 0.0:
-            s0 = s
+        if u1 > 4.0 * u0:
+            u = math.sqrt(u0) * math.sqrt(u1)
         else:
-            s1 = s
-    return 0.5 * (s0 + s1)
+            u = 0.5 * (u0 + u1)
+        ratio0 = n0 / (u + rm1)
+        ratio1 = z1 / u
+        gu = ratio0 * ratio0 + ratio1 * ratio1 - 1.0
+        if gu > 0.0:
+            u0 = u
+        else:
+            u1 = u
+    return 0.5 * (u0 + u1)
 
 
 @njit(cache=True)
 def ellipse_dn(px, py, cx, cy, a, b, c, s):
-    """(d, nx, ny) of a rotated ellipse (eqs. 50-60): closest point, normal = gradient there."""
+    """(d, nx, ny) of a rotated ellipse (eqs. 50-60): closest point, normal = gradient there.
+
+    Robust everywhere (inside, on the axes, at the centre, eccentricities to 1000:1): the oracle's
+    algorithm (issue 11), solved for u = s + 1; the documented choice where the closest point is not
+    unique (inside on the major axis: the +y one; the centre: the co-vertex (0, +b)).
+    """
     dx = px - cx
     dy = py - cy
     lx = c * dx + s * dy
     ly = -s * dx + c * dy
     y0 = abs(lx)
     y1 = abs(ly)
-    if y0 > 0.0 and y1 > 0.0:
-        z0 = y0 / a
-        z1 = y1 / b
-        g = z0 * z0 + z1 * z1 - 1.0
+    z0 = y0 / a
+    z1 = y1 / b
+    g = z0 * z0 + z1 * z1 - 1.0
+    if y0 > 0.0 and z1 > 0.0:  # general case
         r0 = (a / b) * (a / b)
+        rm1 = (a - b) * (a + b) / (b * b)  # r0 - 1 without cancellation
         if g == 0.0:
             x0 = y0
             x1 = y1
         else:
-            sr = _ellipse_root(r0, z0, z1, g)
-            x0 = r0 * y0 / (sr + r0)  # eq. 54 with t = s e1^2
-            x1 = y1 / (sr + 1.0)
-    elif y1 > 0.0:  # on the minor axis: the co-vertex
+            u = _ellipse_root(r0 * z0, rm1, z1, g)
+            x0 = r0 * y0 / (u + rm1)  # eq. 54, u = s + 1
+            x1 = y1 / u
+    elif y0 == 0.0 and z1 > 0.0:  # on the minor axis: the co-vertex
         x0 = 0.0
         x1 = b
-    else:  # on the major axis: interior medial segment or the vertex
+    else:  # on the major axis (or z1 underflows): interior medial segment or the vertex
         numer0 = a * y0
-        denom0 = a * a - b * b
+        denom0 = (a - b) * (a + b)
         if numer0 < denom0:
             xde0 = numer0 / (denom0 if denom0 > 0.0 else 1.0)
             x0 = a * xde0
@@ -140,14 +152,11 @@ def ellipse_dn(px, py, cx, cy, a, b, c, s):
             x0 = a
             x1 = 0.0
     dist = math.hypot(x0 - y0, x1 - y1)
-    qa = lx / a
-    qb = ly / b
-    d = -dist if qa * qa + qb * qb < 1.0 else dist
-    ex = x0 * (-1.0 if lx < 0.0 else 1.0)
-    ey = x1 * (-1.0 if ly < 0.0 else 1.0)
-    gx = ex / (a * a)  # eq. 60
-    gy = ey / (b * b)
-    norm = math.sqrt(gx * gx + gy * gy)
+    d = -dist if g < 0.0 else dist
+    q = b / a
+    gx = x0 * (-1.0 if lx < 0.0 else 1.0) * (q * q)  # eq. 60, scaled by b^2
+    gy = x1 * (-1.0 if ly < 0.0 else 1.0)
+    norm = math.hypot(gx, gy)
     nx = gx / norm
     ny = gy / norm
     return d, c * nx - s * ny, s * nx + c * ny
