@@ -152,7 +152,7 @@ def test_packed_obstacles_kernel_matches_packed_oracle():
     obs = _random_obstacles(g, 9)
     pts = g.uniform(-250, 250, (500, 2))
     d_ref, n_ref = pack_obstacles(obs).distance_normal(pts)
-    for arr in (kg.obstacle_array(obs), kg.obstacle_array(pack_obstacles(obs))):
+    for arr in (ko.obstacle_array(obs), ko.obstacle_array(pack_obstacles(obs))):
         d, n = ko.distance_normal_points(pts, arr)
         assert_close(d, d_ref, scale=100.0, what="distance")
         assert_close(n, n_ref, what="normal")
@@ -161,10 +161,10 @@ def test_packed_obstacles_kernel_matches_packed_oracle():
 def test_obstacle_cache_follows_contents():
     a, b = Circle((0.0, 0.0), 5.0), Circle((50.0, 0.0), 5.0)
     items = [a]
-    first = kg.obstacle_array(items)
+    first = ko.obstacle_array(items)
     items.append(b)  # mutated in place: must be re-packed
-    assert kg.obstacle_array(items).shape == (2, ko.NCOL)
-    assert kg.obstacle_array([a]) is first  # a new list of the same obstacles: packed once
+    assert ko.obstacle_array(items).shape == (2, ko.NCOL)
+    assert ko.obstacle_array([a]) is first  # a new list of the same obstacles: packed once
 
 
 # ---------------------------------------------------------------------------------------------
@@ -375,3 +375,19 @@ def test_backend_switch_rejects_unknown_values():
     assert out.stdout.strip() == "numpy"
     with pytest.raises(ValueError):
         kernels.set_backend("cuda")
+
+
+def test_world_clearances_kernel_matches_oracle():
+    from world.model import clearances
+
+    g = rng(13, "kernels", "clearances")
+    obs = _random_obstacles(g, 7)
+    xy = g.uniform(-300, 300, (64, 2))
+    d_c = clearances(obs, xy)
+    prev = kernels.set_backend("numpy")
+    try:
+        d_n = clearances(obs, xy)
+    finally:
+        kernels.set_backend(prev)
+    assert d_c.shape == d_n.shape == (64, 7)
+    assert_close(d_c, d_n, 100.0, "clearances")

@@ -10,6 +10,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from config.fields import param
+from vehicle import kernels
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -41,6 +42,9 @@ def clearances(obstacles, xy: np.ndarray) -> np.ndarray:
     xy = np.atleast_2d(np.asarray(xy, float))
     if not obstacles:
         return np.full((xy.shape[0], 0), np.inf)
+    if kernels.compiled():  # the compiled geometry (vehicle/kernels/obstacles.py), same numbers to rounding
+        from vehicle.kernels.obstacles import signed_distances
+        return signed_distances(obstacles, xy)
     return np.stack([np.atleast_1d(ob.distance_normal(xy)[0]) for ob in obstacles], axis=1)
 
 

@@ -195,6 +195,62 @@ def distance_normal_points(points, obs):
     return d, n
 
 
+# ----------------------------------------------------------------------------------------------
+# Python glue: pack once (cached), no math here
+
+_OBS_CACHE: dict = {}
+_CACHE_MAX = 256
+_NO_OBSTACLES = np.zeros((0, NCOL))
+
+
+def obstacle_array(obstacles) -> np.ndarray:
+    """Packed obstacles (K, NCOL) for a sequence of obstacles or a PackedObstacles.
+
+    Cached on the identities of the (frozen) obstacle objects, so a list re-built every tick from the
+    same obstacles packs once, and a list mutated in place is re-packed.
+    """
+    if hasattr(obstacles, "circles") and hasattr(obstacles, "order"):  # PackedObstacles (frozen)
+        hit = _OBS_CACHE.get(id(obstacles))
+        if hit is not None and hit[0] is obstacles:
+            return hit[1]
+        arr = _from_packed(obstacles)
+        _OBS_CACHE[id(obstacles)] = (obstacles, arr)
+        return arr
+    if isinstance(obstacles, np.ndarray):
+        return np.ascontiguousarray(obstacles, dtype=np.float64)
+    items = tuple(obstacles)
+    if not items:
+        return _NO_OBSTACLES
+    key = tuple(id(o) for o in items)
+    hit = _OBS_CACHE.get(key)
+    if hit is not None:
+        return hit[1]
+    if len(_OBS_CACHE) >= _CACHE_MAX:
+        _OBS_CACHE.clear()
+    arr = pack_obstacle_array(items)
+    _OBS_CACHE[key] = (items, arr)  # the objects are held, so their ids are not reused
+    return arr
+
+
+def _from_packed(packed) -> np.ndarray:
+    rows = []
+    c, r = packed.circles
+    for i in range(c.shape[0]):
+        rows.append((KIND_CIRCLE, c[i, 0], c[i, 1], r[i], 0.0, 0.0, 1.0, 0.0))
+    for kind, block in ((KIND_RECTANGLE, packed.rectangles), (KIND_ELLIPSE, packed.ellipses)):
+        c, a, b, h = block
+        for i in range(c.shape[0]):
+            rows.append((kind, c[i, 0], c[i, 1], a[i], b[i], h[i], math.cos(h[i]), math.sin(h[i])))
+    arr = np.array(rows, dtype=np.float64).reshape(-1, NCOL)
+    return np.ascontiguousarray(arr[np.asarray(packed.order, dtype=np.int64)])
+
+
+def signed_distances(obstacles, points) -> np.ndarray:
+    """Compiled ``world.model.clearances``: (N, K) signed distances of N points to K obstacles."""
+    pts = np.ascontiguousarray(np.asarray(points, dtype=np.float64).reshape(-1, 2))
+    return distance_normal_points(pts, obstacle_array(obstacles))[0]
+
+
 __all__ = [
     "KIND_CIRCLE",
     "KIND_ELLIPSE",
@@ -204,7 +260,9 @@ __all__ = [
     "distance_normal_into",
     "distance_normal_points",
     "ellipse_dn",
+    "obstacle_array",
     "obstacle_dn",
     "pack_obstacle_array",
     "rectangle_dn",
+    "signed_distances",
 ]
