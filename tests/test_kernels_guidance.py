@@ -1,7 +1,7 @@
 """Compiled guidance kernels (issue 13 part B) == their numpy oracles, to 1e-12 relative.
 
 Every kernel in vehicle/kernels/{obstacles,guidance}.py is compared on seeded random inputs with
-the readable numpy implementation it replaces (comms/world obstacles, vehicle/guidance/*). "Relative"
+the readable numpy implementation it replaces (comms/obstacles.py, vehicle/guidance/*). "Relative"
 means |compiled - reference| <= 1e-12 * max(|reference|, scale), with scale the natural size of the
 quantity (obstacle size for distances, 1 for unit normals, the force cap for forces).
 """
@@ -31,7 +31,7 @@ from vehicle.guidance.params import GuidanceParams
 from vehicle.guidance.rotor import rotor_forces
 from vehicle.kernels import guidance as kg
 from vehicle.kernels import obstacles as ko
-from world.obstacles import (
+from comms.obstacles import (
     Circle,
     Ellipse,
     Rectangle,
@@ -122,7 +122,7 @@ def test_distance_normal_kernel_matches_oracle(kind):
 
 def test_ellipse_kernel_robust_like_the_oracle():
     """Issue 11's hard cases: next to the major axis, on the axes, the centre, up to 1000:1."""
-    import world.obstacles as oracle
+    import comms.obstacles as oracle
 
     assert ko.ELLIPSE_BISECTIONS == oracle._ELLIPSE_BISECTIONS
     g = rng(13, "kernels", "ellipse-hard")

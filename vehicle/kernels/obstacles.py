@@ -21,7 +21,7 @@ KIND_RECTANGLE = 1
 KIND_ELLIPSE = 2
 NCOL = 8
 
-# bisection steps for the ellipse root (same count as the oracle, world/obstacles.py)
+# bisection steps for the ellipse root (same count as the oracle, comms/obstacles.py)
 ELLIPSE_BISECTIONS = 80
 
 
