@@ -20,11 +20,11 @@ run: $(STAMP)
 test: $(STAMP)
 	$(BIN)/python -m pytest -q
 
+# one table (issue 13): kernels compiled vs numpy, per vehicle-sample cost, zenoh real-time factors at
+# 4/8/16/32 vehicles, start-up, peak RSS and the loss_delay sweep (minutes; BENCH_ARGS=--no-sweep skips it)
+BENCH_ARGS ?=
 bench: $(STAMP)
-	$(BIN)/python bench/bench_dynamics.py
-	$(BIN)/python bench/bench_ukf.py
-	$(BIN)/python bench/bench_fleet.py
-	$(BIN)/python bench/guidance_report.py
+	nice -n 10 $(BIN)/python bench/bench_all.py $(BENCH_ARGS)
 
 clean:
 	rm -rf $(VENV) runs
