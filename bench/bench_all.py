@@ -36,8 +36,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from config.scenario import VehicleSpec, builtin_scenario, load_scenario  # noqa: E402
-from vehicle import kernels  # noqa: E402
+from config.scenario import VehicleSpec, builtin_scenario, load_scenario
+from vehicle import kernels
 
 CLK = os.sysconf("SC_CLK_TCK")
 
@@ -77,7 +77,7 @@ def kernel_rows() -> list[tuple[str, float, float]]:
     from vehicle import state as S
     from vehicle.dynamics import AUVParams, derivative
     from vehicle.estimation import SPUKF, UKFParams
-    from vehicle.guidance import GuidanceParams, condition, total_force
+    from vehicle.guidance import condition, total_force
     from vehicle.integrator import rk4_step
     from world.model import clearances
 
