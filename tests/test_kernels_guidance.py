@@ -16,6 +16,15 @@ import sys
 import numpy as np
 import pytest
 
+from comms.obstacles import (
+    Circle,
+    Ellipse,
+    Rectangle,
+    circle_distance_normal,
+    ellipse_distance_normal,
+    pack_obstacles,
+    rectangle_distance_normal,
+)
 from config.seeding import rng
 from vehicle import kernels
 from vehicle.guidance import conditioning as cond
@@ -31,15 +40,6 @@ from vehicle.guidance.params import GuidanceParams
 from vehicle.guidance.rotor import rotor_forces
 from vehicle.kernels import guidance as kg
 from vehicle.kernels import obstacles as ko
-from comms.obstacles import (
-    Circle,
-    Ellipse,
-    Rectangle,
-    circle_distance_normal,
-    ellipse_distance_normal,
-    pack_obstacles,
-    rectangle_distance_normal,
-)
 
 pytestmark = pytest.mark.unit
 
