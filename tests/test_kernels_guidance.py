@@ -225,28 +225,73 @@ def test_lattice_kernels_match_oracle(name):
         assert_close(comp, ref, 100.0, "way-point reference")
 
 
+WALLS = [
+    [Circle((0.0, -12.0), 15.0), Circle((0.0, 12.0), 15.0)],
+    [Circle((0.0, y), 15.0) for y in (-48.0, -24.0, 0.0, 24.0, 48.0)],
+    [Rectangle((0.0, -25.0), 5.0, 30.0), Rectangle((0.0, 25.0), 5.0, 30.0, 0.2), Rectangle((0.0, 60.0), 5.0, 15.0)],
+    [Circle((0.0, -20.0), 18.0), Ellipse((0.0, 20.0), 30.0, 8.0, np.pi / 2), Rectangle((80.0, 90.0), 10.0, 4.0)],
+    [Rectangle((0.0, 0.0), 5.0, 80.0)],
+]
+
+
 @pytest.mark.parametrize("name", list(PARAM_SETS))
-def test_rotor_kernel_matches_oracle(name):
+@pytest.mark.parametrize("wall", range(len(WALLS) + 1))
+def test_group_rotor_kernel_matches_oracle(name, wall):
+    """Group sides (extent, velocity tie, hysteresis with random previous sides) and forces."""
+    from vehicle.guidance.rotor import RotorState, obstacle_groups, obstacle_keys
+
     p = PARAM_SETS[name]
     pa = kg.pack_params(p)
-    g = rng(13, "kernels", "rotor", name)
-    obs = _random_obstacles(g, 6) + [Rectangle((0.0, 0.0), 5.0, 80.0)]
+    g = rng(13, "kernels", "rotor", name, wall)
+    obs = WALLS[wall] if wall < len(WALLS) else _random_obstacles(g, 6)
     packed = pack_obstacles(obs)
-    x = g.uniform(-200, 200, (600, 2))
-    x[:50, 1] = 0.0  # on the centre line of the wall (way-point exactly behind: the tie-break)
-    x[:50, 0] = -g.uniform(10, 150, 50)
+    k = len(obs)
+    x = g.uniform(-200, 200, (400, 2))
+    x[:40, 1] = 0.0  # on the centre line (ties of a symmetric wall)
+    x[:40, 0] = -g.uniform(10, 150, 40)
     v = g.normal(scale=1.0, size=x.shape)
     v[:20] = 0.0
     v[20:30, 1] = 0.0
     wp = np.array([100.0, 0.0])
+    prev = g.choice([-1.0, 0.0, 1.0], size=(len(x), k))
+    state = RotorState(keys=obstacle_keys(packed), sides=prev)
     d, n = packed.distance_normal(x)
-    ref = rotor_forces(x, v, wp, d, n, packed.centers, p)
-    comp = np.array([[kg.rotor_force_one(x[i, 0], x[i, 1], v[i, 0], v[i, 1], wp[0], wp[1], d[i, k],
-                                         n[i, k, 0], n[i, k, 1], packed.centers[k, 0],
-                                         packed.centers[k, 1], pa) for k in range(len(obs))]
-                     for i in range(len(x))])
-    assert_close(comp, ref, p.obstacle_saturation, "rotor forces")
+    ref, ref_state = rotor_forces(x, v, wp, d, n, packed, p, state)
+    labels = np.asarray(obstacle_groups(packed, p.rotor_group_gap), dtype=np.int64)
+    arr = ko.obstacle_array(packed)
+    forces = np.empty((len(x), k, 2))
+    sides = np.empty((len(x), k))
+    for i in range(len(x)):
+        kg.rotor_group_into(x[i, 0], x[i, 1], v[i, 0], v[i, 1], wp[0], wp[1], np.ascontiguousarray(d[i]),
+                            np.ascontiguousarray(n[i]), arr, labels, np.ascontiguousarray(prev[i]), pa,
+                            forces[i], sides[i])
+    assert np.array_equal(sides, ref_state.sides)
+    assert_close(forces, ref, p.obstacle_saturation, "rotor forces")
     assert np.count_nonzero(ref) > 100  # the rotor acted
+    # through the public entry points (state in, state out), both paths
+    f_c, parts_c = kg.call_total_force_batch(x, v, wp, obs, np.zeros((len(x), 0, 2)), p, None, state)
+    f_n, parts_n = total_force_batch_reference(x, v, wp, obs, np.zeros((len(x), 0, 2)), p, None, state)
+    assert parts_c.rotor_state.keys == parts_n.rotor_state.keys
+    assert np.array_equal(parts_c.rotor_state.sides, parts_n.rotor_state.sides)
+    assert_close(f_c, f_n, 2.0 * k, "total force with rotor state")
+
+
+def test_rotor_hysteresis_closed_loop_both_paths():
+    """Ideal points round a 3-circle wall: the compiled field carries the same rotor state."""
+    from vehicle.guidance.ideal_point import IdealPointParams, simulate_fleets
+
+    p = PARAM_SETS["unit-test gains"]
+    starts = np.array([[[-150.0, y]] for y in (-15.0, -0.5, 0.5, 15.0)])
+    wall = [Circle((0.0, -24.0), 15.0), Circle((0.0, 0.0), 15.0), Circle((0.0, 24.0), 15.0)]
+    out = {}
+    for name in ("numba", "numpy"):
+        prev = kernels.set_backend(name)
+        try:
+            out[name] = simulate_fleets(starts, p, IdealPointParams(), 300, waypoint=np.array([100.0, 0.0]),
+                                        obstacles=wall, record_every=10)[2]
+        finally:
+            kernels.set_backend(prev)
+    assert np.max(np.abs(out["numba"] - out["numpy"])) < 1e-6
 
 
 # ---------------------------------------------------------------------------------------------

@@ -49,7 +49,8 @@ P_PARK_FORCE = 25
 P_UNPARK = 26
 P_REST_SPEED = 27
 P_TURN_SIDE_KEEP = 28
-N_PARAMS = 29
+P_SWITCH_RATIO = 29  # rotor hysteresis (group sides)
+N_PARAMS = 30
 
 # parts rows of total_force (ForceParts order)
 PART_OBSTACLES, PART_ROTOR, PART_WAYPOINT, PART_VERTICES, PART_PEERS, PART_DAMPING = range(6)
@@ -93,6 +94,7 @@ def pack_params(params) -> np.ndarray:
     p[P_UNPARK] = params.unpark_factor
     p[P_REST_SPEED] = params.rest_speed
     p[P_TURN_SIDE_KEEP] = params.turn_side_keep
+    p[P_SWITCH_RATIO] = params.rotor_switch_ratio
     return p
 
 
@@ -232,60 +234,107 @@ def _sign(x):
 
 
 @njit(cache=True)
-def rotor_force_one(x, y, vx, vy, wx, wy, d, nx, ny, cx, cy, p):
-    """Rotor force (eqs. 25-29) of one obstacle with distance d, normal n, centre c."""
+def half_width(row, ex, ey):
+    """Support half-width of a packed obstacle along the unit direction e (PackedObstacles.half_widths)."""
+    kind = int(row[0])
+    if kind == 0:
+        return row[3]
+    pa = ex * row[6] + ey * row[7]  # e along the obstacle's own x axis
+    pb = -ex * row[7] + ey * row[6]
+    if kind == 1:
+        return row[3] * abs(pa) + row[4] * abs(pb)
+    return math.hypot(row[3] * pa, row[4] * pb)
+
+
+@njit(cache=True)
+def rotor_group_into(x, y, vx, vy, wx, wy, d, n, obs, labels, prev, p, forces, sides):
+    """Group rotor (eqs. 25-29, issue 11): per-obstacle forces (K, 2) and circulation sides (K,).
+
+    d (K,), n (K, 2) at the vehicle; obs (K, NCOL); labels (K,) the obstacle groups (the oracle's
+    obstacle_groups, static per obstacle set); prev (K,) the previous sides (RotorState re-indexed).
+    One side per group from its lateral extent seen along the way-point direction (then the
+    velocity, then +1), kept with hysteresis (switch beyond rotor_switch_ratio), 0 when inactive.
+    """
+    k_obs = obs.shape[0]
     tol = p[P_ALIGN_TOL]
     dx = wx - x
     dy = wy - y
     norm = math.hypot(dx, dy)
-    if not norm > 0.0:
-        return 0.0, 0.0
-    tx = dx / norm
-    ty = dy / norm
-    if not (tx * nx + ty * ny < 0.0):  # obstacle not between the vehicle and the way-point
-        return 0.0, 0.0
-    px = -ny
-    py = nx
-    ccx = wx - cx
-    ccy = wy - cy
-    cnorm = math.hypot(ccx, ccy)
-    if cnorm > 0.0:
-        ux = ccx / cnorm
-        uy = ccy / cnorm
+    has_wp = norm > 0.0
+    if has_wp:
+        ux = dx / norm
+        uy = dy / norm
     else:
-        ux = tx
-        uy = ty
-    cr = ux * ny - uy * nx  # eq. 29, case 0 <= r_i < 1
-    if abs(cr) > tol:
-        side = -_sign(cr)
-    else:
-        v_t = vx * px + vy * py  # eq. 29, case r_i = 1
-        speed = math.hypot(vx, vy)
-        rx = x - cx
-        ry = y - cy
-        rn = math.hypot(rx, ry)
-        if rn > 0.0:
-            rx = rx / rn
-            ry = ry / rn
-        pos_side = ux * ry - uy * rx
-        by_velocity = abs(v_t) > tol * speed
-        by_position = abs(pos_side) > tol
-        if p[P_TIE_VELOCITY] != 0.0:
-            if by_velocity:
-                side = _sign(v_t)
-            elif by_position:
-                side = -_sign(pos_side)
+        ux = dx
+        uy = dy
+    px = -uy  # lateral axis, +90 deg from u
+    py = ux
+    px_x = px * x + py * y
+    # per group (label = index of the group's smallest member): extent, activity, previous side
+    s_hi = np.full(k_obs, -np.inf)
+    s_lo = np.full(k_obs, np.inf)
+    g_active = np.zeros(k_obs, dtype=np.bool_)
+    g_prev = np.zeros(k_obs)
+    g_prev_d = np.full(k_obs, np.finfo(np.float64).max)
+    active = np.empty(k_obs, dtype=np.bool_)
+    for k in range(k_obs):
+        g = labels[k]
+        act = has_wp and (ux * n[k, 0] + uy * n[k, 1] < 0.0)  # obstacle between vehicle and way-point
+        active[k] = act
+        if act:
+            g_active[g] = True
+        mid = (px * obs[k, 1] + py * obs[k, 2]) - px_x
+        half = half_width(obs[k], px, py)
+        s_hi[g] = max(s_hi[g], mid + half)
+        s_lo[g] = min(s_lo[g], mid - half)
+        if prev[k] != 0.0 and d[k] < g_prev_d[g]:  # nearest member that has a side (first on ties)
+            g_prev_d[g] = d[k]
+            g_prev[g] = prev[k]
+    v_lat = vx * px + vy * py
+    speed = math.hypot(vx, vy)
+    by_velocity = abs(v_lat) > tol * speed
+    velocity_side = -1.0 if v_lat > 0.0 else 1.0  # moving towards +p: go round on +p
+    g_side = np.zeros(k_obs)
+    for g in range(k_obs):
+        if not g_active[g]:
+            continue
+        dev_plus = s_hi[g]  # lateral excursion to clear the group on +p / -p
+        dev_minus = -s_lo[g]
+        if g_prev[g] != 0.0:
+            if g_prev[g] < 0.0:
+                dev_cur, dev_other = dev_plus, dev_minus
             else:
-                side = 1.0
+                dev_cur, dev_other = dev_minus, dev_plus
+            switch = dev_cur > p[P_SWITCH_RATIO] * max(dev_other, 0.0)
+            g_side[g] = -g_prev[g] if switch else g_prev[g]
         else:
-            if by_position:
-                side = -_sign(pos_side)
-            elif by_velocity:
-                side = _sign(v_t)
-            else:
-                side = 1.0
-    a_r = obstacle_magnitude(d, p[P_A_R], p[P_SAT], p[P_DS_R])  # eq. 26, saturated
-    return a_r * side * px, a_r * side * py  # eq. 25
+            asym = dev_minus - dev_plus  # > 0: +p is shorter -> sigma = -1
+            by_extent = abs(asym) > tol * max(dev_plus + dev_minus, 1e-300)
+            extent_side = -1.0 if asym > 0.0 else 1.0
+            if p[P_TIE_VELOCITY] != 0.0:  # eq. 29 as printed: the velocity, then the extent
+                if by_velocity:
+                    g_side[g] = velocity_side
+                elif by_extent:
+                    g_side[g] = extent_side
+                else:
+                    g_side[g] = 1.0
+            else:  # default: the extent, then the velocity, then +1
+                if by_extent:
+                    g_side[g] = extent_side
+                elif by_velocity:
+                    g_side[g] = velocity_side
+                else:
+                    g_side[g] = 1.0
+    for k in range(k_obs):
+        sigma = g_side[labels[k]]
+        sides[k] = sigma
+        if active[k]:
+            a_r = obstacle_magnitude(d[k], p[P_A_R], p[P_SAT], p[P_DS_R])  # eq. 26, saturated
+            forces[k, 0] = (a_r * sigma) * -n[k, 1]  # eq. 25, perp(n) = (-n_y, n_x)
+            forces[k, 1] = (a_r * sigma) * n[k, 0]
+        else:
+            forces[k, 0] = 0.0
+            forces[k, 1] = 0.0
 
 
 # ----------------------------------------------------------------------------------------------
@@ -315,27 +364,30 @@ def waypoint_reference(x, y, peers, valid, p):
 
 
 @njit(cache=True)
-def total_force_into(x, y, vx, vy, wx, wy, has_wp, obs, peers, valid, p, parts, d_buf, n_buf):
-    """f at one vehicle: parts (6, 2) filled in place (ForceParts order); returns (fx, fy).
+def total_force_into(x, y, vx, vy, wx, wy, has_wp, obs, labels, prev, peers, valid, p, parts, sides,
+                     d_buf, n_buf, r_buf):
+    """f at one vehicle: parts (6, 2) and the rotor sides (K,) filled in place; returns (fx, fy).
 
-    obs (K, NCOL) packed obstacles; peers (M, 2), valid (M,) bool; d_buf (K,), n_buf (K, 2) scratch.
+    obs (K, NCOL) packed obstacles, labels (K,) their groups, prev (K,) the previous rotor sides;
+    peers (M, 2), valid (M,) bool; d_buf (K,), n_buf (K, 2), r_buf (K, 2) scratch.
     """
     for i in range(6):
         parts[i, 0] = 0.0
         parts[i, 1] = 0.0
     k_obs = obs.shape[0]
+    for k in range(k_obs):
+        sides[k] = 0.0
     if k_obs > 0:
         distance_normal_into(x, y, obs, d_buf, n_buf)  # eqs. 46-62
-        rotor_on = has_wp and p[P_A_R] != 0.0
         for k in range(k_obs):
             a = obstacle_magnitude(d_buf[k], p[P_A_PLUS], p[P_SAT], p[P_DS_PLUS])  # eq. 21, first sum
             parts[PART_OBSTACLES, 0] += a * n_buf[k, 0]
             parts[PART_OBSTACLES, 1] += a * n_buf[k, 1]
-            if rotor_on:
-                rx, ry = rotor_force_one(x, y, vx, vy, wx, wy, d_buf[k], n_buf[k, 0], n_buf[k, 1],
-                                         obs[k, 1], obs[k, 2], p)
-                parts[PART_ROTOR, 0] += rx
-                parts[PART_ROTOR, 1] += ry
+        if has_wp and p[P_A_R] != 0.0:
+            rotor_group_into(x, y, vx, vy, wx, wy, d_buf, n_buf, obs, labels, prev, p, r_buf, sides)
+            for k in range(k_obs):
+                parts[PART_ROTOR, 0] += r_buf[k, 0]
+                parts[PART_ROTOR, 1] += r_buf[k, 1]
     if has_wp:
         xr, yr = waypoint_reference(x, y, peers, valid, p)
         ax, ay = waypoint_force(xr, yr, wx, wy, p[P_A_P], p[P_A_0])
@@ -356,38 +408,44 @@ def total_force_into(x, y, vx, vy, wx, wy, has_wp, obs, peers, valid, p, parts, 
 
 
 @njit(cache=True)
-def total_force_one(x, y, vx, vy, wx, wy, has_wp, obs, peers, valid, p):
-    """f (2,) and parts (6, 2) at one vehicle (allocates its outputs)."""
+def total_force_one(x, y, vx, vy, wx, wy, has_wp, obs, labels, prev, peers, valid, p):
+    """f (2,), parts (6, 2) and rotor sides (K,) at one vehicle (allocates its outputs)."""
     parts = np.zeros((6, 2))
     k = obs.shape[0]
+    sides = np.zeros(k)
     d_buf = np.empty(k)
     n_buf = np.empty((k, 2))
-    fx, fy = total_force_into(x, y, vx, vy, wx, wy, has_wp, obs, peers, valid, p, parts, d_buf, n_buf)
+    r_buf = np.empty((k, 2))
+    fx, fy = total_force_into(x, y, vx, vy, wx, wy, has_wp, obs, labels, prev, peers, valid, p, parts,
+                              sides, d_buf, n_buf, r_buf)
     f = np.empty(2)
     f[0] = fx
     f[1] = fy
-    return f, parts
+    return f, parts, sides
 
 
 @njit(cache=True)
-def total_force_many(positions, velocities, wx, wy, has_wp, obs, peers, valid, p):
-    """f (N, 2) and parts (6, N, 2) for N vehicles; peers (N, M, 2), valid (N, M)."""
+def total_force_many(positions, velocities, wx, wy, has_wp, obs, labels, prev, peers, valid, p):
+    """f (N, 2), parts (6, N, 2), sides (N, K) for N vehicles; prev (N, K), peers (N, M, 2), valid (N, M)."""
     n_veh = positions.shape[0]
+    k = obs.shape[0]
     f = np.empty((n_veh, 2))
     parts_all = np.zeros((6, n_veh, 2))
+    sides = np.zeros((n_veh, k))
     parts = np.zeros((6, 2))
-    k = obs.shape[0]
     d_buf = np.empty(k)
     n_buf = np.empty((k, 2))
+    r_buf = np.empty((k, 2))
     for i in range(n_veh):
         fx, fy = total_force_into(positions[i, 0], positions[i, 1], velocities[i, 0], velocities[i, 1],
-                                  wx, wy, has_wp, obs, peers[i], valid[i], p, parts, d_buf, n_buf)
+                                  wx, wy, has_wp, obs, labels, prev[i], peers[i], valid[i], p, parts,
+                                  sides[i], d_buf, n_buf, r_buf)
         f[i, 0] = fx
         f[i, 1] = fy
         for r in range(6):
             parts_all[r, i, 0] = parts[r, 0]
             parts_all[r, i, 1] = parts[r, 1]
-    return f, parts_all
+    return f, parts_all, sides
 
 
 # ----------------------------------------------------------------------------------------------
@@ -622,30 +680,67 @@ def _all_valid(m: int) -> np.ndarray:
     return _ONES[:m]
 
 
-def call_total_force(position, velocity, waypoint, obstacles, peer_positions, params):
+_GROUPS_CACHE: dict = {}
+
+
+def _obstacle_setup(obstacles, params):
+    """(packed PackedObstacles, obstacle array (K, NCOL), group labels (K,) int64, rotor keys).
+
+    Static per obstacle set (the oracle's pack_obstacles caches equal sets), cached here by identity.
+    """
+    from comms.obstacles import pack_obstacles
+    from vehicle.guidance.rotor import obstacle_groups, obstacle_keys
+
+    packed = pack_obstacles(obstacles)
+    gap = float(params.rotor_group_gap)
+    hit = _GROUPS_CACHE.get(id(packed))
+    if hit is not None and hit[0] is packed and hit[1] == gap:
+        return packed, hit[2], hit[3], hit[4]
+    if len(_GROUPS_CACHE) >= _CACHE_MAX:
+        _GROUPS_CACHE.clear()
+    arr = obstacle_array(packed)
+    labels = np.ascontiguousarray(obstacle_groups(packed, gap), dtype=np.int64) if len(packed) else \
+        np.zeros(0, dtype=np.int64)
+    keys = obstacle_keys(packed) if len(packed) else ()
+    _GROUPS_CACHE[id(packed)] = (packed, gap, arr, labels, keys)
+    return packed, arr, labels, keys
+
+
+def _waypoint(waypoint):
+    if waypoint is None:
+        return 0.0, 0.0, False
+    w = np.asarray(waypoint, dtype=np.float64).reshape(2)
+    return float(w[0]), float(w[1]), True
+
+
+def call_total_force(position, velocity, waypoint, obstacles, peer_positions, params, rotor_state=None):
     """Compiled ``vehicle.guidance.field.total_force`` (same arguments and return types)."""
     from vehicle.guidance.field import ForceParts
+    from vehicle.guidance.rotor import RotorState
 
     x = np.asarray(position, dtype=np.float64).reshape(2)
     v = np.asarray(velocity, dtype=np.float64).reshape(2)
     peers = np.ascontiguousarray(np.asarray(peer_positions, dtype=np.float64).reshape(-1, 2))
-    if waypoint is None:
-        wx = wy = 0.0
-        has_wp = False
+    wx, wy, has_wp = _waypoint(waypoint)
+    _, arr, labels, keys = _obstacle_setup(obstacles, params)
+    if rotor_state is None or not keys:
+        prev = np.zeros(len(keys))
+    elif rotor_state.keys == keys:
+        prev = np.ascontiguousarray(np.asarray(rotor_state.sides, dtype=np.float64).reshape(len(keys)))
     else:
-        w = np.asarray(waypoint, dtype=np.float64).reshape(2)
-        wx, wy, has_wp = float(w[0]), float(w[1]), True
-    f, parts = total_force_one(float(x[0]), float(x[1]), float(v[0]), float(v[1]), wx, wy, has_wp,
-                               obstacle_array(obstacles), peers, _all_valid(peers.shape[0]),
-                               params_array(params))
+        prev = rotor_state.sides_for(keys, ())
+    f, parts, sides = total_force_one(float(x[0]), float(x[1]), float(v[0]), float(v[1]), wx, wy, has_wp,
+                                      arr, labels, prev, peers, _all_valid(peers.shape[0]),
+                                      params_array(params))
     return f, ForceParts(obstacles=parts[0], rotor=parts[1], waypoint=parts[2], vertices=parts[3],
-                         peers=parts[4], damping=parts[5])
+                         peers=parts[4], damping=parts[5], rotor_state=RotorState(keys=keys, sides=sides))
 
 
 def call_total_force_batch(positions, velocities, waypoint, obstacles, peer_positions, params,
-                           peer_valid=None):
+                           peer_valid=None, rotor_state=None):
     """Compiled ``vehicle.guidance.field.total_force_batch`` (same arguments and return types)."""
     from vehicle.guidance.field import ForceParts
+    from vehicle.guidance.rotor import RotorState
 
     x = np.ascontiguousarray(np.asarray(positions, dtype=np.float64).reshape(-1, 2))
     v = np.ascontiguousarray(np.broadcast_to(np.asarray(velocities, dtype=np.float64), x.shape))
@@ -657,16 +752,15 @@ def call_total_force_batch(positions, velocities, waypoint, obstacles, peer_posi
         valid = np.ones((n, m), dtype=np.bool_)
     else:
         valid = np.ascontiguousarray(np.broadcast_to(np.asarray(peer_valid, dtype=np.bool_), (n, m)))
-    if waypoint is None:
-        wx = wy = 0.0
-        has_wp = False
-    else:
-        w = np.asarray(waypoint, dtype=np.float64).reshape(2)
-        wx, wy, has_wp = float(w[0]), float(w[1]), True
-    f, parts = total_force_many(x, v, wx, wy, has_wp, obstacle_array(obstacles), peers, valid,
-                                params_array(params))
+    wx, wy, has_wp = _waypoint(waypoint)
+    _, arr, labels, keys = _obstacle_setup(obstacles, params)
+    prev = (rotor_state or RotorState()).sides_for(keys, (n,))
+    f, parts, sides = total_force_many(x, v, wx, wy, has_wp, arr, labels, np.ascontiguousarray(prev),
+                                       peers, valid, params_array(params))
+    if not keys:
+        keys = ()
     return f, ForceParts(obstacles=parts[0], rotor=parts[1], waypoint=parts[2], vertices=parts[3],
-                         peers=parts[4], damping=parts[5])
+                         peers=parts[4], damping=parts[5], rotor_state=RotorState(keys=keys, sides=sides))
 
 
 def call_condition(f, u_prev, psi_prev, r_prev, params):
