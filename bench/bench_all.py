@@ -154,6 +154,43 @@ def inprocess_row(sim_s: float, name: str) -> tuple[float, float, float]:
     return wall, wall / samples * 1e3, cpu / samples * 1e3
 
 
+def trajectory_diff(sim_s: float | None) -> dict:
+    """Simulation 1 in-process on both paths: largest difference of the true trajectories."""
+    from vehicle import state as S
+    from world.analysis.rundata import load_run
+    from world.runtime.inprocess import run_inprocess
+
+    sc = load_scenario(builtin_scenario("sim1"))
+    if sim_s:
+        sc = sc.replace_block("world", t_max_s=sim_s)
+    out = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        runs = {}
+        for name in ("numba", "numpy"):
+            with backend(name):
+                run_inprocess(sc.replace_block("world", t_max_s=2.0), Path(tmp) / f"warm-{name}")
+                t0 = time.perf_counter()
+                summary = run_inprocess(sc, Path(tmp) / name)
+                out[f"wall_{name}"] = time.perf_counter() - t0
+            runs[name] = load_run(Path(tmp) / name)
+            out[f"stop_{name}"] = summary.get("stop_reason")
+            out[f"t_end_{name}"] = summary.get("t_end", summary.get("t"))
+        pos = full = 0.0
+        for vid, log in runs["numba"].vehicles.items():
+            a = log.table("step")["x"]
+            b = runs["numpy"].vehicles[vid].table("step")["x"]
+            n = min(len(a), len(b))
+            out.setdefault("samples", 0)
+            out["samples"] += n
+            out["same_length"] = out.get("same_length", True) and len(a) == len(b)
+            pos = max(pos, float(np.max(np.abs(a[:n, S.X:S.Z] - b[:n, S.X:S.Z]))))
+            full = max(full, float(np.max(np.abs(a[:n] - b[:n]))))
+    out["max_position_m"] = pos
+    out["max_state"] = full
+    out["t_max_s"] = sc.world.t_max_s
+    return out
+
+
 # ----------------------------------------------------------------------------------------------
 # 3.-4. zenoh fleets
 
@@ -240,6 +277,9 @@ def main(argv=None) -> int:
                     help="time the loss_delay.toml sweep (60 fleet runs, minutes)")
     ap.add_argument("--jobs", type=int, default=2, help="--jobs of the sweep")
     ap.add_argument("--skip-fleets", action="store_true", help="kernels and in-process only")
+    ap.add_argument("--trajectory-diff", action="store_true",
+                    help="also run a full Simulation 1 in-process on both paths and report the largest "
+                         "difference of the true trajectories (minutes)")
     args = ap.parse_args(argv)
     sizes = [int(s) for s in args.sizes.split(",") if s]
     cold = [int(s) for s in args.cold_sizes.split(",") if s]
@@ -302,6 +342,17 @@ def main(argv=None) -> int:
         rows.append((f"loss_delay.toml sweep, 60 fleet runs, --jobs {args.jobs} (min)", "",
                      f"{wall / 60:.2f}" + ("" if code == 0 else f" (exit {code})"), "<= 6",
                      _met(code == 0 and wall <= 360.0)))
+
+    if args.trajectory_diff:
+        td = trajectory_diff(None)
+        rows.append((f"sim1 ({td['t_max_s']:.0f} s) in-process wall (s)", f"{td['wall_numpy']:.1f}",
+                     f"{td['wall_numba']:.1f}", "", ""))
+        rows.append(("sim1: largest |position| difference, compiled vs numpy (m)", "",
+                     f"{td['max_position_m']:.3g}", "", ""))
+        rows.append(("sim1: largest state difference (any of the 12 states)", "", f"{td['max_state']:.3g}",
+                     "", ""))
+        rows.append(("sim1: stop reason numpy / compiled; same sample count", "",
+                     f"{td['stop_numpy']} at {td['t_end_numpy']:.0f} s / {td['stop_numba']} at {td['t_end_numba']:.0f} s; {td['same_length']}", "", ""))
 
     self_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     child_mb = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
