@@ -686,41 +686,70 @@ _GROUPS_CACHE: dict = {}
 def _obstacle_setup(obstacles, params):
     """(packed PackedObstacles, obstacle array (K, NCOL), group labels (K,) int64, rotor keys).
 
-    Static per obstacle set (the oracle's pack_obstacles caches equal sets), cached here by identity.
+    Static per obstacle set: cached on the identities of the (frozen) obstacle objects (a list
+    re-built every tick from the same objects hits; one mutated in place misses) and the group gap.
     """
-    from comms.obstacles import pack_obstacles
+    from comms.obstacles import PackedObstacles, pack_obstacles
     from vehicle.guidance.rotor import obstacle_groups, obstacle_keys
 
-    packed = pack_obstacles(obstacles)
     gap = float(params.rotor_group_gap)
-    hit = _GROUPS_CACHE.get(id(packed))
-    if hit is not None and hit[0] is packed and hit[1] == gap:
-        return packed, hit[2], hit[3], hit[4]
+    if isinstance(obstacles, PackedObstacles):
+        key = (id(obstacles), gap)
+        held = obstacles
+    else:
+        held = tuple(obstacles)
+        key = (*map(id, held), gap)
+    hit = _GROUPS_CACHE.get(key)
+    if hit is not None:
+        return hit[1:]
     if len(_GROUPS_CACHE) >= _CACHE_MAX:
         _GROUPS_CACHE.clear()
+    packed = pack_obstacles(held)
     arr = obstacle_array(packed)
-    labels = np.ascontiguousarray(obstacle_groups(packed, gap), dtype=np.int64) if len(packed) else \
-        np.zeros(0, dtype=np.int64)
-    keys = obstacle_keys(packed) if len(packed) else ()
-    _GROUPS_CACHE[id(packed)] = (packed, gap, arr, labels, keys)
+    if len(packed):
+        labels = np.array(obstacle_groups(packed, gap), dtype=np.int64)  # a writable copy
+        keys = obstacle_keys(packed)
+    else:
+        labels, keys = np.zeros(0, dtype=np.int64), ()
+    _GROUPS_CACHE[key] = (held, packed, arr, labels, keys)  # held: the ids are not reused
     return packed, arr, labels, keys
 
 
 def _waypoint(waypoint):
     if waypoint is None:
         return 0.0, 0.0, False
-    w = np.asarray(waypoint, dtype=np.float64).reshape(2)
-    return float(w[0]), float(w[1]), True
+    if not (isinstance(waypoint, np.ndarray) and waypoint.shape == (2,)):
+        waypoint = np.asarray(waypoint, dtype=np.float64).reshape(2)
+    return float(waypoint[0]), float(waypoint[1]), True
+
+
+def _xy(a):
+    if not (isinstance(a, np.ndarray) and a.shape == (2,)):
+        a = np.asarray(a, dtype=np.float64).reshape(2)
+    return float(a[0]), float(a[1])
+
+
+_TYPES: list = []
+
+
+def _types():
+    """(ForceParts, RotorState), imported once (the guidance package imports this module lazily)."""
+    if not _TYPES:
+        from vehicle.guidance.field import ForceParts
+        from vehicle.guidance.rotor import RotorState
+        _TYPES.extend((ForceParts, RotorState))
+    return _TYPES
 
 
 def call_total_force(position, velocity, waypoint, obstacles, peer_positions, params, rotor_state=None):
     """Compiled ``vehicle.guidance.field.total_force`` (same arguments and return types)."""
-    from vehicle.guidance.field import ForceParts
-    from vehicle.guidance.rotor import RotorState
-
-    x = np.asarray(position, dtype=np.float64).reshape(2)
-    v = np.asarray(velocity, dtype=np.float64).reshape(2)
-    peers = np.ascontiguousarray(np.asarray(peer_positions, dtype=np.float64).reshape(-1, 2))
+    ForceParts, RotorState = _types()
+    x, y = _xy(position)
+    vx, vy = _xy(velocity)
+    peers = peer_positions
+    if not (isinstance(peers, np.ndarray) and peers.ndim == 2 and peers.dtype == np.float64
+            and peers.flags.c_contiguous):
+        peers = np.ascontiguousarray(np.asarray(peers, dtype=np.float64).reshape(-1, 2))
     wx, wy, has_wp = _waypoint(waypoint)
     _, arr, labels, keys = _obstacle_setup(obstacles, params)
     if rotor_state is None or not keys:
@@ -729,9 +758,8 @@ def call_total_force(position, velocity, waypoint, obstacles, peer_positions, pa
         prev = np.ascontiguousarray(np.asarray(rotor_state.sides, dtype=np.float64).reshape(len(keys)))
     else:
         prev = rotor_state.sides_for(keys, ())
-    f, parts, sides = total_force_one(float(x[0]), float(x[1]), float(v[0]), float(v[1]), wx, wy, has_wp,
-                                      arr, labels, prev, peers, _all_valid(peers.shape[0]),
-                                      params_array(params))
+    f, parts, sides = total_force_one(x, y, vx, vy, wx, wy, has_wp, arr, labels, prev, peers,
+                                      _all_valid(peers.shape[0]), params_array(params))
     return f, ForceParts(obstacles=parts[0], rotor=parts[1], waypoint=parts[2], vertices=parts[3],
                          peers=parts[4], damping=parts[5], rotor_state=RotorState(keys=keys, sides=sides))
 
@@ -739,8 +767,7 @@ def call_total_force(position, velocity, waypoint, obstacles, peer_positions, pa
 def call_total_force_batch(positions, velocities, waypoint, obstacles, peer_positions, params,
                            peer_valid=None, rotor_state=None):
     """Compiled ``vehicle.guidance.field.total_force_batch`` (same arguments and return types)."""
-    from vehicle.guidance.field import ForceParts
-    from vehicle.guidance.rotor import RotorState
+    ForceParts, RotorState = _types()
 
     x = np.ascontiguousarray(np.asarray(positions, dtype=np.float64).reshape(-1, 2))
     v = np.ascontiguousarray(np.broadcast_to(np.asarray(velocities, dtype=np.float64), x.shape))
@@ -767,7 +794,7 @@ def call_condition(f, u_prev, psi_prev, r_prev, params):
     """Compiled ``vehicle.guidance.conditioning.condition`` (returns a vehicle.control.Command)."""
     from vehicle.control import Command
 
-    fa = np.asarray(f, dtype=np.float64).reshape(2)
-    udot_c, u_c, r_c, psi_c = condition(float(fa[0]), float(fa[1]), float(u_prev), float(psi_prev),
-                                        float(r_prev), params_array(params))
+    fx, fy = _xy(f)
+    udot_c, u_c, r_c, psi_c = condition(fx, fy, float(u_prev), float(psi_prev), float(r_prev),
+                                        params_array(params))
     return Command(udot_c=udot_c, u_c=u_c, r_c=r_c, psi_c=psi_c)
