@@ -390,13 +390,37 @@ def test_conditioning_kernels_match_oracle(name):
     comp = np.array([kg.command_from_clamped(ref_p[i], ref_q[i], u[i], psi[i], r[i], pa) for i in range(n)])
     for j, key in enumerate(("udot_c", "u_c", "r_c", "psi_c")):
         assert_close(comp[:, j], ref[j], scale if j != 3 else math.pi, key)
-    # the public condition(): global force through the whole chain, both paths
+    # the whole chain from a global force (condition_batch is condition's oracle), including
+    # non-finite inputs and huge forces, which the oracle reads as 0 / scales down
     fx = fp * np.cos(psi) - fq * np.sin(psi)
     fy = fp * np.sin(psi) + fq * np.cos(psi)
-    for i in range(0, n, 7):
-        c1 = cond.condition(np.array([fx[i], fy[i]]), u[i], psi[i], r[i], p)
-        c0 = cond.condition_reference(np.array([fx[i], fy[i]]), u[i], psi[i], r[i], p)
+    bad = g.random(n) < 0.02
+    fx[bad] = g.choice([np.nan, np.inf, -np.inf, 1e300, -1e15], bad.sum())
+    u_in, psi_in, r_in = u.copy(), psi.copy(), r.copy()
+    u_in[g.random(n) < 0.01] = np.nan
+    psi_in[g.random(n) < 0.01] = np.inf
+    r_in[g.random(n) < 0.01] = np.nan
+    ref = cond.condition_batch(np.stack((fx, fy), -1), u_in, psi_in, r_in, p)
+    comp = np.array([kg.condition(fx[i], fy[i], u_in[i], psi_in[i], r_in[i], pa) for i in range(n)])
+    assert np.all(np.isfinite(comp))
+    for j, key in enumerate(("udot_c", "u_c", "r_c", "psi_c")):
+        assert_close(comp[:, j], ref[j], scale if j != 3 else math.pi, f"condition {key}")
+    # the public condition(), both paths
+    for i in range(0, n, 97):
+        c1 = cond.condition(np.array([fx[i], fy[i]]), u_in[i], psi_in[i], r_in[i], p)
+        c0 = cond.condition_reference(np.array([fx[i], fy[i]]), u_in[i], psi_in[i], r_in[i], p)
         assert_close(dataclasses.astuple(c1), dataclasses.astuple(c0), scale, f"condition case {i}")
+
+
+def test_condition_kernel_parking_reversal_case():
+    """Issue 11, defect 3: the reproduction case holds its heading on both paths."""
+    p = GuidanceParams()
+    args = (np.array([0.00052192, -0.00128261]), 0.007703359138739252, 2.7583882198944334,
+            -0.035994163935867275, p)
+    c1 = cond.condition(*args)
+    c0 = cond.condition_reference(*args)
+    assert_close(dataclasses.astuple(c1), dataclasses.astuple(c0), 1.0, "reversal case")
+    assert abs(c1.r_c) <= p.r_max + 1e-12
 
 
 def test_wrap_angle_kernel_matches_oracle():

@@ -16,8 +16,8 @@ from vehicle import kernels
 from vehicle.guidance.lattice import lattice_forces
 from vehicle.guidance.params import GuidanceParams
 from vehicle.guidance.potentials import obstacle_force, waypoint_force
-from vehicle.guidance.rotor import RotorState, rotor_forces
 from comms.obstacles import Obstacle, PackedObstacles, pack_obstacles
+from vehicle.guidance.rotor import RotorState, rotor_forces
 
 
 @dataclass(frozen=True)

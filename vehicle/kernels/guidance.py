@@ -50,7 +50,8 @@ P_UNPARK = 26
 P_REST_SPEED = 27
 P_TURN_SIDE_KEEP = 28
 P_SWITCH_RATIO = 29  # rotor hysteresis (group sides)
-N_PARAMS = 30
+P_HOLD_SPEED = 30  # heading hold below this |V| (issue 11)
+N_PARAMS = 31
 
 # parts rows of total_force (ForceParts order)
 PART_OBSTACLES, PART_ROTOR, PART_WAYPOINT, PART_VERTICES, PART_PEERS, PART_DAMPING = range(6)
@@ -58,6 +59,7 @@ PART_OBSTACLES, PART_ROTOR, PART_WAYPOINT, PART_VERTICES, PART_PEERS, PART_DAMPI
 # the oracle's constants (vehicle.guidance.conditioning)
 ADMISSIBLE_TOL = 1e-9
 MIN_SCALABLE = 1e-150
+MAX_FORCE = 1e12
 
 
 def pack_params(params) -> np.ndarray:
@@ -95,6 +97,7 @@ def pack_params(params) -> np.ndarray:
     p[P_REST_SPEED] = params.rest_speed
     p[P_TURN_SIDE_KEEP] = params.turn_side_keep
     p[P_SWITCH_RATIO] = params.rotor_switch_ratio
+    p[P_HOLD_SPEED] = params.hold_speed
     return p
 
 
@@ -478,16 +481,17 @@ def _clip(a, lo, hi):
 
 
 @njit(cache=True)
-def _angle(vp, vq, th_lo, th_hi):
-    if math.hypot(vp, vq) > 0.0:
+def _angle(vp, vq, th_lo, th_hi, hold):
+    """angle(V); for |V| <= hold the admissible angle nearest to 0 (heading hold)."""
+    if math.hypot(vp, vq) > hold:
         return math.atan2(vq, vp)
     return _clip(0.0, th_lo, th_hi)
 
 
 @njit(cache=True)
-def is_admissible(vp, vq, rho_lo, rho_hi, th_lo, th_hi, tol):
+def is_admissible(vp, vq, rho_lo, rho_hi, th_lo, th_hi, tol, hold):
     rho = math.hypot(vp, vq)
-    theta = _angle(vp, vq, th_lo, th_hi)
+    theta = _angle(vp, vq, th_lo, th_hi, hold)
     radial = rho >= rho_lo - tol and rho <= rho_hi + tol
     angular = theta >= th_lo - tol and theta <= th_hi + tol
     return radial and (angular or rho <= tol)
@@ -555,7 +559,8 @@ def clamp_force_one(f_par, f_perp, u_prev, r_prev, p):
         vq = vq_n
 
     # Table 3, second block: (87) or (88) violated
-    theta = _angle(vp, vq, th_lo, th_hi)
+    hold = p[P_HOLD_SPEED]
+    theta = _angle(vp, vq, th_lo, th_hi, hold)
     over = theta > th_hi + tol
     under = theta < th_lo - tol
     angular = (over or under) and math.hypot(vp, vq) > 0.0
@@ -567,8 +572,19 @@ def clamp_force_one(f_par, f_perp, u_prev, r_prev, p):
             vp = (vp * c + vq * s) * c  # orthogonal projection onto the ray psi_crit
         vq = vp * math.tan(psi_crit)
 
+    # heading hold: a V below hold_speed pointing outside the angle range (a round-off V astern
+    # when braking to rest) is turned onto the admissible angle nearest to 0
+    rho2 = math.hypot(vp, vq)
+    if rho2 > 0.0 and rho2 <= hold:
+        raw = math.atan2(vq, vp)
+        if raw < th_lo - tol or raw > th_hi + tol:
+            th_hold = _clip(0.0, th_lo, th_hi)
+            vp = rho2 * math.cos(th_hold)
+            vq = rho2 * math.sin(th_hold)
+            angular = True
+
     # guarantee: project what Table 3 left outside
-    projected = not is_admissible(vp, vq, rho_lo, rho_hi, th_lo, th_hi, tol)
+    projected = not is_admissible(vp, vq, rho_lo, rho_hi, th_lo, th_hi, tol, hold)
     if projected:
         vp, vq = project_to_sector(vp, vq, rho_lo, rho_hi, th_lo, th_hi)
     flags = (1 if radial else 0) + (2 if angular else 0) + (4 if projected else 0)
@@ -627,18 +643,36 @@ def turn_around(f_par, f_perp, u_prev, r_prev, p):
 def command_from_clamped(f_par, f_perp, u_prev, psi_prev, r_prev, p):
     """(udot_c, u_c, r_c, psi_c) from an admissible heading-frame f (eqs. 81-84)."""
     T = p[P_T]
-    _, _, th_lo, th_hi = envelope(u_prev, r_prev, p)
+    rho_lo, rho_hi, th_lo, th_hi = envelope(u_prev, r_prev, p)
     u = max(u_prev, 0.0)
     vp = u + T * f_par
     vq = T * f_perp
-    u_c = math.hypot(vp, vq)  # eq. 81
-    theta = _angle(vp, vq, th_lo, th_hi)
-    return (u_c - u_prev) / T, u_c, theta / T, wrap_angle(psi_prev + theta)  # eqs. 82-84
+    u_c = _clip(math.hypot(vp, vq), rho_lo, rho_hi)  # eq. 81 (clip: round-off only)
+    theta = _clip(_angle(vp, vq, th_lo, th_hi, p[P_HOLD_SPEED]), th_lo, th_hi)
+    return (u_c - u) / T, u_c, theta / T, wrap_angle(psi_prev + theta)  # eqs. 82-84
+
+
+@njit(cache=True)
+def _finite(a):
+    return a if math.isfinite(a) else 0.0
 
 
 @njit(cache=True)
 def condition(fx, fy, u_prev, psi_prev, r_prev, p):
-    """Global force -> (udot_c, u_c, r_c, psi_c): heading frame, parking, turn-around, Table 3."""
+    """Global force -> (udot_c, u_c, r_c, psi_c): heading frame, parking, turn-around, Table 3.
+
+    Non-finite inputs are read as 0 and forces above MAX_FORCE scaled down to it (the oracle's
+    condition_batch), so every output is finite and in the feasible set.
+    """
+    fx = _finite(fx)
+    fy = _finite(fy)
+    mag = math.hypot(fx, fy)
+    scale = min(1.0, MAX_FORCE / (mag if mag > 0.0 else 1.0))
+    fx = fx * scale
+    fy = fy * scale
+    u_prev = _finite(u_prev)
+    psi_prev = _finite(psi_prev)
+    r_prev = _finite(r_prev)
     c = math.cos(psi_prev)
     s = math.sin(psi_prev)
     f_par = fx * c + fy * s
