@@ -460,3 +460,29 @@ def test_world_clearances_kernel_matches_oracle():
         kernels.set_backend(prev)
     assert d_c.shape == d_n.shape == (64, 7)
     assert_close(d_c, d_n, 100.0, "clearances")
+
+
+def test_total_force_carries_rotor_state_like_the_oracle():
+    """A vehicle's sequence of calls with the state carried while obstacles enter and leave."""
+    p = GuidanceParams()
+    wall = [Circle((0.0, -24.0), 15.0), Circle((0.0, 0.0), 15.0), Circle((0.0, 24.0), 15.0),
+            Rectangle((60.0, 80.0), 10.0, 5.0)]
+    x = np.array([-120.0, 3.0])
+    v = np.array([1.0, 0.0])
+    states = {"numba": None, "numpy": None}
+    for step in range(60):
+        sensed = wall[: 2 + step % 3]  # the sensed set changes from call to call
+        pos = x + step * np.array([2.0, 0.3])
+        out = {}
+        for name in ("numba", "numpy"):
+            prev = kernels.set_backend(name)
+            try:
+                out[name] = total_force(pos, v, (100.0, 0.0), sensed, np.zeros((0, 2)), p,
+                                        rotor_state=states[name])
+            finally:
+                kernels.set_backend(prev)
+            states[name] = out[name][1].rotor_state
+        assert_close(out["numba"][0], out["numpy"][0], 1.0, f"step {step}")
+        assert states["numba"].keys == states["numpy"].keys
+        assert np.array_equal(states["numba"].sides, states["numpy"].sides)
+    assert np.any(states["numpy"].sides != 0)
