@@ -486,3 +486,18 @@ def test_total_force_carries_rotor_state_like_the_oracle():
         assert states["numba"].keys == states["numpy"].keys
         assert np.array_equal(states["numba"].sides, states["numpy"].sides)
     assert np.any(states["numpy"].sides != 0)
+
+
+def test_total_force_batch_keeps_leading_shape():
+    p = PARAM_SETS["defaults"]
+    g = rng(13, "kernels", "lead")
+    obs = _random_obstacles(g, 3)
+    x = g.uniform(-100, 100, (3, 5, 2))
+    v = g.normal(size=(3, 5, 2))
+    peers = g.uniform(-100, 100, (3, 5, 4, 2))
+    f_c, parts_c = kg.call_total_force_batch(x, v, (80.0, 40.0), obs, peers, p)
+    f_n, parts_n = total_force_batch_reference(x, v, (80.0, 40.0), obs, peers, p)
+    assert f_c.shape == f_n.shape == (3, 5, 2)
+    assert parts_c.rotor_state.sides.shape == np.shape(parts_n.rotor_state.sides)
+    assert_close(f_c, f_n, 10.0, "batch with leading shape")
+    assert_close(parts_c.vertices, parts_n.vertices, 10.0, "vertices")

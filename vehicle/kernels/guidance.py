@@ -800,28 +800,37 @@ def call_total_force(position, velocity, waypoint, obstacles, peer_positions, pa
 
 def call_total_force_batch(positions, velocities, waypoint, obstacles, peer_positions, params,
                            peer_valid=None, rotor_state=None):
-    """Compiled ``vehicle.guidance.field.total_force_batch`` (same arguments and return types)."""
+    """Compiled ``vehicle.guidance.field.total_force_batch`` (same arguments and return types).
+
+    positions, velocities (..., 2); peer_positions (..., M, 2) (broadcast); the leading shape of
+    the positions is kept in every output.
+    """
     ForceParts, RotorState = _types()
 
-    x = np.ascontiguousarray(np.asarray(positions, dtype=np.float64).reshape(-1, 2))
-    v = np.ascontiguousarray(np.broadcast_to(np.asarray(velocities, dtype=np.float64), x.shape))
+    pos = np.asarray(positions, dtype=np.float64)
+    lead = pos.shape[:-1]
+    x = np.ascontiguousarray(pos.reshape(-1, 2))
     n = x.shape[0]
+    v = np.ascontiguousarray(np.broadcast_to(np.asarray(velocities, dtype=np.float64), pos.shape)).reshape(n, 2)
     peers = np.asarray(peer_positions, dtype=np.float64)
-    peers = np.ascontiguousarray(np.broadcast_to(peers, (n,) + peers.shape[-2:])).reshape(n, -1, 2)
-    m = peers.shape[1]
+    m = peers.shape[-2] if peers.ndim >= 2 else 0
+    peers = np.ascontiguousarray(np.broadcast_to(peers.reshape(peers.shape[:-2] + (m, 2)),
+                                                 lead + (m, 2))).reshape(n, m, 2)
     if peer_valid is None:
         valid = np.ones((n, m), dtype=np.bool_)
     else:
-        valid = np.ascontiguousarray(np.broadcast_to(np.asarray(peer_valid, dtype=np.bool_), (n, m)))
+        valid = np.ascontiguousarray(np.broadcast_to(np.asarray(peer_valid, dtype=np.bool_),
+                                                     lead + (m,))).reshape(n, m)
     wx, wy, has_wp = _waypoint(waypoint)
     _, arr, labels, keys = _obstacle_setup(obstacles, params)
-    prev = (rotor_state or RotorState()).sides_for(keys, (n,))
-    f, parts, sides = total_force_many(x, v, wx, wy, has_wp, arr, labels, np.ascontiguousarray(prev),
-                                       peers, valid, params_array(params))
-    if not keys:
-        keys = ()
+    prev = np.ascontiguousarray((rotor_state or RotorState()).sides_for(keys, lead)).reshape(n, len(keys))
+    f, parts, sides = total_force_many(x, v, wx, wy, has_wp, arr, labels, prev, peers, valid,
+                                       params_array(params))
+    f = f.reshape(lead + (2,))
+    parts = parts.reshape((6,) + lead + (2,))
     return f, ForceParts(obstacles=parts[0], rotor=parts[1], waypoint=parts[2], vertices=parts[3],
-                         peers=parts[4], damping=parts[5], rotor_state=RotorState(keys=keys, sides=sides))
+                         peers=parts[4], damping=parts[5],
+                         rotor_state=RotorState(keys=keys, sides=sides.reshape(lead + (len(keys),))))
 
 
 def call_condition(f, u_prev, psi_prev, r_prev, params):
