@@ -247,6 +247,28 @@ def zenoh_run(n: int, sim_s: float, env: dict | None = None) -> dict:
     return out
 
 
+def protocol_rows(sizes: list[int], ticks: int) -> list[tuple[str, str, str, str, str]]:
+    """The bare lockstep protocol (real shells over zenoh, null vehicle models): ticks/s and CPU."""
+    try:
+        sys.path.insert(0, str(ROOT / "bench"))
+        import bench_lockstep
+    except ImportError:
+        return [("bare lockstep protocol", "", "bench/bench_lockstep.py not present", "", "")]
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for n in sizes:
+            try:
+                r = bench_lockstep.run_zenoh(n, ticks, 1.0, Path(tmp), None)
+            except (SystemExit, Exception) as exc:  # noqa: BLE001 (a benchmark reports, never raises)
+                rows.append((f"bare lockstep protocol, {n} vehicles", "", f"failed: {exc}", "", ""))
+                continue
+            label = f"bare lockstep protocol, {n} vehicles: ticks/s (CPU ms per tick: world / mean vehicle)"
+            value = (f"{r['ticks_per_s']:.0f} ({r['world_cpu_ms_per_tick']:.2f} / "
+                     f"{r['vehicle_cpu_ms_per_tick']:.2f})")
+            rows.append((label, "", value, "", ""))
+    return rows
+
+
 def sweep_wall(jobs: int) -> tuple[float, int]:
     """Wall time of the loss_delay sweep (subprocess, fresh output folder) and its exit code."""
     exp = ROOT / "config" / "experiments" / "loss_delay.toml"
@@ -277,6 +299,9 @@ def main(argv=None) -> int:
                     help="time the loss_delay.toml sweep (60 fleet runs, minutes)")
     ap.add_argument("--jobs", type=int, default=2, help="--jobs of the sweep")
     ap.add_argument("--skip-fleets", action="store_true", help="kernels and in-process only")
+    ap.add_argument("--protocol-sizes", default="4,16,32",
+                    help="fleet sizes of the bare lockstep protocol (bench/bench_lockstep.py, null models)")
+    ap.add_argument("--protocol-ticks", type=int, default=200, help="ticks per bare-protocol run")
     ap.add_argument("--trajectory-diff", action="store_true",
                     help="also run a full Simulation 1 in-process on both paths and report the largest "
                          "difference of the true trajectories (minutes)")
@@ -333,6 +358,9 @@ def main(argv=None) -> int:
                 r = zenoh_run(n, min(args.sim_s, 20.0), {"NUMBA_CACHE_DIR": cache})
             rows.append((f"start-up, {n} vehicles, cold (empty numba cache) (s)", "",
                          f"{r['startup_s']:.2f}" if "startup_s" in r else f"failed: {r.get('error')}", "", ""))
+        proto = [int(s_) for s_ in args.protocol_sizes.split(",") if s_]
+        if proto:
+            rows.extend(protocol_rows(proto, args.protocol_ticks))
         for n in sizes:
             if "shutdown_s" in runs[n]:
                 rows.append((f"shut-down, {n} vehicles (s)", "", f"{runs[n]['shutdown_s']:.2f}", "", ""))
