@@ -202,7 +202,7 @@ def _cpu_s(pid: int) -> float | None:
     return (int(fields[11]) + int(fields[12])) / CLK  # utime + stime
 
 
-def zenoh_run(n: int, sim_s: float, env: dict | None = None) -> dict:
+def zenoh_run(n: int, sim_s: float, env: dict | None = None, join_timeout_s: float = 60.0) -> dict:
     """One lockstep fleet over zenoh: rtf, start-up, shut-down, CPU per vehicle-sample."""
     from world.runtime.launcher import launch
 
@@ -227,7 +227,8 @@ def zenoh_run(n: int, sim_s: float, env: dict | None = None) -> dict:
     try:
         with tempfile.TemporaryDirectory() as tmp:
             t0 = time.monotonic()
-            rec = launch(sc, Path(tmp) / f"zenoh-{n}", quiet=True, inherit_signals=False, on_event=on_event)
+            rec = launch(sc, Path(tmp) / f"zenoh-{n}", quiet=True, inherit_signals=False, on_event=on_event,
+                         join_timeout_s=join_timeout_s)
             t_ret = time.monotonic()
     finally:
         os.environ.clear()
@@ -355,8 +356,10 @@ def main(argv=None) -> int:
                              "<= 3" if n == 16 else "", _met(r["startup_s"] <= 3.0) if n == 16 else ""))
         for n in cold:
             with tempfile.TemporaryDirectory() as cache:
-                r = zenoh_run(n, min(args.sim_s, 20.0), {"NUMBA_CACHE_DIR": cache})
-            rows.append((f"start-up, {n} vehicles, cold (empty numba cache) (s)", "",
+                # the launcher's default join timeout is 60 s; a cold start may need more (it is
+                # measured here with 600 s: the number says what a fresh clone's first run takes)
+                r = zenoh_run(n, min(args.sim_s, 20.0), {"NUMBA_CACHE_DIR": cache}, join_timeout_s=600.0)
+            rows.append((f"start-up, {n} vehicles, cold (empty numba cache, join timeout 600 s) (s)", "",
                          f"{r['startup_s']:.2f}" if "startup_s" in r else f"failed: {r.get('error')}", "", ""))
         proto = [int(s_) for s_ in args.protocol_sizes.split(",") if s_]
         if proto:
