@@ -7,7 +7,9 @@ Format (every section optional except ``[[vehicles]]``; unknown keys are errors)
     [criteria]   success criteria (defaults: Simulation 1's), see :class:`Criteria`
     [[vehicles]] id, position = [x, y], depth_m, heading_deg, speed
     [[obstacles]] kind = "circle" | "rectangle" | "ellipse" and its fields (see comms/obstacles.py)
-    [[faults]]   vehicle, channels = ["x", "y"], start_s, duration_s      (forced sensor fault bursts)
+    [[faults]]   kind = "sensor" (default): vehicle, channels = ["x", "y"], start_s, duration_s
+                 kind = "modem_outage": vehicle, direction = "tx" | "rx" | "both", start_s, duration_s
+                 kind = "partition": groups = [[0, 1], [2, 3]], start_s, duration_s
     [clock] [world] [plant] [measurement_noise] [process_noise] [estimator] [control]
     [guidance] [peers] [channel] [logging] [zenoh]    -> the parameter dataclasses, see SECTIONS
 
@@ -123,20 +125,40 @@ class VehicleSpec:
             raise ValueError("speed must be in [0, 2.5] m/s")
 
 
+FAULT_KINDS = ("sensor", "modem_outage", "partition")
+
+
 @dataclass(frozen=True, kw_only=True)
 class FaultSpec:
-    vehicle: int = param(0, "-", "issue 6", "vehicle whose sensors fault")
+    kind: str = param("sensor", "-", "issues 6, 12",
+                      '"sensor" (forced sensor fault), "modem_outage" (a vehicle\'s modem off), '
+                      '"partition" (two groups cannot hear each other)')
+    vehicle: int = param(0, "-", "issues 6, 12", "vehicle whose sensors fault / whose modem is out")
     channels: tuple[str, ...] = param(("x", "y"), "-", "issue 6",
                                       f"measurement channels forced to the fault state, of {STATE_NAMES}")
-    start_s: float = param(0.0, "s", "issue 6", "start of the fault burst (sim time)")
-    duration_s: float = param(120.0, "s", "issue 6", "length of the fault burst")
+    direction: str = param("both", "-", "issue 12", 'modem_outage: "tx", "rx" or "both"')
+    groups: tuple[tuple[int, ...], ...] = param((), "-", "issue 12",
+                                                "partition: two disjoint lists of vehicle ids")
+    start_s: float = param(0.0, "s", "issue 6", "start of the fault window (sim time)")
+    duration_s: float = param(120.0, "s", "issue 6", "length of the fault window")
 
     def __post_init__(self) -> None:
+        if self.kind not in FAULT_KINDS:
+            raise ValueError(f"kind must be one of {list(FAULT_KINDS)}, got {self.kind!r}")
         bad = [c for c in self.channels if c not in STATE_NAMES]
         if bad:
             raise ValueError(f"unknown channels {bad}; choose from {list(STATE_NAMES)}")
         if not self.duration_s > 0 or not self.start_s >= 0:
             raise ValueError("start_s must be >= 0 and duration_s > 0")
+        if self.direction not in ("tx", "rx", "both"):
+            raise ValueError(f'direction must be "tx", "rx" or "both", got {self.direction!r}')
+        if self.kind == "partition":
+            groups = tuple(tuple(int(v) for v in g) for g in self.groups)
+            if len(groups) != 2 or not all(groups) or set(groups[0]) & set(groups[1]):
+                raise ValueError("a partition needs groups = [[ids...], [ids...]]: two non-empty, disjoint lists")
+            object.__setattr__(self, "groups", groups)
+        elif self.groups:
+            raise ValueError("groups is only for kind = \"partition\"")
 
     @property
     def channel_indices(self) -> tuple[int, ...]:
@@ -177,7 +199,7 @@ class VehicleBlocks:
     seed: int
     ids: tuple[int, ...]
     vehicles: tuple[VehicleSpec, ...]     # this vehicle's spec only
-    faults: tuple[FaultSpec, ...]         # this vehicle's faults only
+    faults: tuple[FaultSpec, ...]         # this vehicle's faults, and every partition
     mission: Mission
     clock: ClockParams
     plant: AUVParams
@@ -262,7 +284,9 @@ class Scenario:
         if not spec:
             raise KeyError(f"no vehicle with id {vid}")
         return VehicleBlocks(id=vid, seed=self.seed, ids=tuple(self.ids), vehicles=spec,
-                             faults=tuple(f for f in self.faults if f.vehicle == vid), mission=self.mission,
+                             faults=tuple(f for f in self.faults
+                                          if f.vehicle == vid or f.kind == "partition"),
+                             mission=self.mission,
                              clock=self.clock, plant=self.plant, measurement_noise=self.measurement_noise,
                              process_noise=self.process_noise, estimator=self.estimator,
                              control=self.control, guidance=self.guidance, peers=self.peers,
@@ -287,13 +311,17 @@ class Scenario:
         if len(set(ids)) != len(ids):
             fail("vehicles", f"ids must be unique, got {ids}")
         for i, f in enumerate(self.faults):
-            if f.vehicle not in ids:
+            if f.kind == "partition":
+                unknown = sorted(set(f.groups[0] + f.groups[1]) - set(ids))
+                if unknown:
+                    fail(f"faults[{i}].groups", f"no vehicles with ids {unknown}")
+            elif f.vehicle not in ids:
                 fail(f"faults[{i}].vehicle", f"no vehicle with id {f.vehicle}")
         T, clock, w = self.guidance.T, self.clock, self.world
-        for key, v in (("guidance.T", T), ("clock.tick_s", clock.tick_s),
-                       ("clock.plant_dt_s", clock.plant_dt_s), ("world.t_max_s", w.t_max_s)):
-            if not (isinstance(v, (int, float)) and np.isfinite(v) and v > 0):
-                fail(key, f"must be a finite number > 0, got {v!r}")
+        for key, value in (("guidance.T", T), ("clock.tick_s", clock.tick_s),
+                           ("clock.plant_dt_s", clock.plant_dt_s), ("world.t_max_s", w.t_max_s)):
+            if not (isinstance(value, (int, float)) and np.isfinite(value) and value > 0):
+                fail(key, f"must be a finite number > 0, got {value!r}")
         ratio = clock.tick_s / T
         if ratio > MAX_SAMPLES_PER_TICK:
             fail("clock.tick_s", f"{clock.tick_s} s is more than {MAX_SAMPLES_PER_TICK} samples of "
@@ -312,6 +340,14 @@ class Scenario:
             fail("world.t_max_s", f"more than {MAX_TICKS} ticks of {clock.tick_s} s")
         if self.channel.min_interval_s < 0 or not np.isfinite(self.channel.min_interval_s):
             fail("channel.min_interval_s", "must be finite and >= 0")
+        if self.channel.modem != "ideal":
+            # a physical modem's receptions are decided on tick boundaries (PLAN decision 1)
+            if abs(clock.tick_s - T) > 1e-9 * max(1.0, T):
+                fail("clock.tick_s", f"modem = {self.channel.modem!r} needs [clock] tick_s = guidance.T "
+                     f"({T} s), got {clock.tick_s} s: a reception is decided at the first tick "
+                     f"boundary after it ends, so a longer tick adds latency")
+            if max(ids) > 255:
+                fail("vehicles", "the acoustic payload carries vehicle ids 0..255")
         # geometric sanity: nothing may start inside an obstacle, the way-point must be free
         wp = np.asarray(self.mission.waypoint, float)
         for i, ob in enumerate(self.obstacles):
