@@ -36,8 +36,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from config.scenario import VehicleSpec, builtin_scenario, load_scenario
-from vehicle import kernels
+from config.scenario import VehicleSpec, builtin_scenario, load_scenario  # noqa: E402
+from vehicle import kernels  # noqa: E402
 
 CLK = os.sysconf("SC_CLK_TCK")
 
