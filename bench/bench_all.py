@@ -286,6 +286,18 @@ def sweep_wall(jobs: int) -> tuple[float, int]:
 
 # ----------------------------------------------------------------------------------------------
 
+class _Rows(list):
+    """The table's rows; each is echoed to stderr when measured (a long run shows its progress)."""
+
+    def append(self, row) -> None:
+        print(" | ".join(row), file=sys.stderr, flush=True)
+        super().append(row)
+
+    def extend(self, rows) -> None:
+        for r in rows:
+            self.append(r)
+
+
 def _met(ok: bool | None) -> str:
     return "" if ok is None else ("met" if ok else "NOT met")
 
@@ -312,7 +324,7 @@ def main(argv=None) -> int:
     before = [int(s) for s in args.before_sizes.split(",") if s]
 
     t_start = time.monotonic()
-    rows: list[tuple[str, str, str, str, str]] = []  # quantity, reference, compiled, target, met
+    rows: list[tuple[str, str, str, str, str]] = _Rows()  # quantity, reference, compiled, target, met
 
     for name, ref, comp in kernel_rows():
         rows.append((f"kernel: {name} (us/call)", f"{ref:.1f}", f"{comp:.2f}", f"speed-up {ref / comp:.0f}x", ""))
