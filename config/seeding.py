@@ -3,12 +3,21 @@
 ``rng(seed, "vehicle", 2, "measurement_noise")`` always returns a generator with the same
 stream for the same names, whatever else the run draws, and a different one for different names.
 Names are hashed with a stable hash (not Python's salted ``hash``).
+
+Common random numbers: a stream's name never holds a scenario parameter, so the same seed in two
+scenarios that differ only in their channel gives the same draws on every stream outside
+:data:`CHANNEL_STREAMS` (plant, sensors, faults, ...). A sweep compares its cells paired by seed on
+that basis (``auvfleet compare``; ``tests/test_sweep.py`` checks it on real runs). Randomness of the
+link itself must live in a stream whose first name is in :data:`CHANNEL_STREAMS`.
 """
 from __future__ import annotations
 
 import hashlib
 
 import numpy as np
+
+
+CHANNEL_STREAMS = frozenset({"channel", "medium"})   # first names of the link's own streams
 
 
 def _name_key(part: object) -> int:

@@ -1,8 +1,10 @@
-"""Sweeps: experiment validation, grid expansion, resume logic, CSV aggregation, summary plots.
+"""Sweeps: experiment validation, grid expansion, run keys, resume logic, failures, CSV
+aggregation, summary plots, progress, common random numbers, Dask executors.
 
 Unit tests inject a fake runner that writes a synthetic run folder (tests/test_metrics.make_run)
-whose formation error is a known function of the swept loss probability; one system test runs the
-smoke experiment as real multi-process fleets.
+whose formation error is a known function of the swept loss probability; integration tests run short
+in-process fleets (also on a 2-worker Dask LocalCluster); system tests run the smoke experiment as
+real multi-process fleets, one of them killing a Dask worker mid-run.
 """
 from __future__ import annotations
 
@@ -18,7 +20,8 @@ import pytest
 
 from config.schema import ConfigError
 from test_metrics import make_run
-from world.sweep import grid_points, interval, load_experiment, plan, run_sweep, slug_of
+from world.sweep import (RunTask, SweepProgress, grid_points, interval, load_experiment, plan, run_key,
+                         run_sweep, scenario_from_text, slug_of)
 
 ROOT = Path(__file__).resolve().parents[1]
 EXPERIMENTS = ROOT / "config" / "experiments"
@@ -72,6 +75,7 @@ def read_csv(path: Path) -> list[dict]:
         return list(csv.DictReader(fh))
 
 
+@pytest.mark.unit
 def test_grid_expansion_and_slugs(tmp_path):
     exp = load_experiment(write_exp(tmp_path, BASE))
     pts = grid_points(exp.grid)
@@ -87,6 +91,7 @@ def test_grid_expansion_and_slugs(tmp_path):
     assert slug_of({}) == "base"
 
 
+@pytest.mark.unit
 @pytest.mark.parametrize("body, where", [
     ("[experiment]\nname='t'\nscenario='sim1'\nseeds=[1]\nmode='fast'\n", "experiment"),
     ("[experiment]\nname='t'\nscenario='sim1'\nseedz=[1]\n", "experiment.seedz"),
@@ -110,26 +115,38 @@ def test_bad_experiments_are_one_line_config_errors(tmp_path, body, where):
     assert "\n" not in msg and msg.startswith(f"{p}: {where}"), msg
 
 
+def run_dir_of(out: Path, slug: str) -> Path:
+    (d,) = [p for p in (out / "runs").iterdir() if p.name.rsplit("-", 1)[0] == slug]
+    return d
+
+
+@pytest.mark.unit
 def test_sweep_runs_resumes_and_aggregates(tmp_path):
     exp = write_exp(tmp_path, BASE)
     out = tmp_path / "out"
     fake = FakeRunner(fail={(0.6, 2.0, 2)})
     err = io.StringIO()
-    assert run_sweep(exp, out=out, jobs=2, runner=fake, stream=err) == 1     # one run failed
+    assert run_sweep(exp, out=out, jobs=2, runner=fake, stream=err, progress_every_s=0) == 1  # one failed
     assert len(fake.calls) == 12
     assert {c[4] for c in fake.calls} == {60.0} and {c[2] for c in fake.calls} == {0.0}
     log = err.getvalue()
-    assert "12/12 runs done (0 skipped, 1 failed)" in log and "ETA" in log
+    assert "11 done, 0 running, 1 failed, 0 remaining of 12" in log and "runs/min" in log and "ETA" in log
+    assert "loss0.6_delay2-s2" in log and "failed" in log          # the failure is reported with its run
 
     rows = read_csv(out / "results.csv")
     assert len(rows) == 12
-    assert list(rows[0])[:6] == ["loss_prob", "delay_s", "seed", "status", "run", "stop_reason"]
+    assert list(rows[0])[:8] == ["loss_prob", "delay_s", "seed", "status", "error", "run", "key", "stop_reason"]
+    assert "wall_s" not in rows[0]                                  # timing lives in timing.csv
+    assert len(read_csv(out / "timing.csv")) == 12
     for r in rows:
         if r["status"] == "completed":
             assert float(r["formation_error_final"]) == pytest.approx(10 * float(r["loss_prob"]) / 60, abs=1e-9)
             assert float(r["delivered_ratio"]) == pytest.approx(25 / 26)
-            assert r["success"] in ("0", "1")
-    assert [r["status"] for r in rows].count("failed") == 1
+            assert r["success"] in ("0", "1") and r["error"] == ""
+            assert (out / r["run"] / "sweep.json").exists() and len(r["key"]) == 64
+    failed = [r for r in rows if r["status"] == "failed"]
+    assert len(failed) == 1 and failed[0]["error"]                   # recorded with its reason
+    assert not (out / "runs" / ".tmp").exists()                     # attempts moved into place
 
     summ = read_csv(out / "summary.csv")
     assert len(summ) == 6
@@ -142,21 +159,72 @@ def test_sweep_runs_resumes_and_aggregates(tmp_path):
         png = out / "figures" / f"summary_vs_{xp}.png"
         assert png.read_bytes()[:4] == b"\x89PNG" and png.stat().st_size > 10_000
 
-    # resume: only the failed run is redone; a stale partial folder is cleared first
-    stale = out / "runs" / "loss0_delay2-s1"
-    (stale / "metrics.json").unlink()
+    # resume: only the failed run and a run whose folder is incomplete are redone
+    stale = run_dir_of(out, "loss0_delay2-s1")
+    (stale / "sweep.json").unlink()
     (stale / "logs" / "junk.txt").write_text("stale")
+    before = (out / "results.csv").read_bytes()
     fake2 = FakeRunner()
     assert run_sweep(exp, out=out, jobs=2, runner=fake2, stream=io.StringIO()) == 0
     assert sorted((c[0], c[1], c[3]) for c in fake2.calls) == [(0.0, 2.0, 1), (0.6, 2.0, 2)]
     assert not (stale / "logs" / "junk.txt").exists()
-    assert [r["status"] for r in read_csv(out / "results.csv")].count("completed") == 12
+    after = read_csv(out / "results.csv")
+    assert [r["status"] for r in after].count("completed") == 12
+    # the re-done runs give the same rows; only the formerly failed row changed
+    changed = [i for i, (a, b) in enumerate(zip(before.decode().splitlines(), (out / "results.csv")
+                                                 .read_text().splitlines())) if a != b]
+    assert len(changed) == 1
 
     fake3 = FakeRunner()
     assert run_sweep(exp, out=out, jobs=1, runner=fake3, stream=io.StringIO()) == 0
     assert fake3.calls == []
 
+    # a changed experiment changes the keys of exactly the runs it changes
+    exp2 = write_exp(tmp_path, BASE.replace("world.t_max_s = 60.0", "world.t_max_s = 50.0"), "exp2.toml")
+    fake4 = FakeRunner()
+    assert run_sweep(exp2, out=out, jobs=2, runner=fake4, stream=io.StringIO(), seeds=1) == 0
+    assert len(fake4.calls) == 6 and {c[3] for c in fake4.calls} == {1}
+    assert len(read_csv(out / "results.csv")) == 6
 
+
+@pytest.mark.unit
+def test_results_do_not_depend_on_the_executor(tmp_path):
+    exp = write_exp(tmp_path, BASE)
+    assert run_sweep(exp, out=tmp_path / "a", jobs=1, runner=FakeRunner(), stream=io.StringIO()) == 0
+    assert run_sweep(exp, out=tmp_path / "b", jobs=3, runner=FakeRunner(), stream=io.StringIO()) == 0
+    assert (tmp_path / "a" / "results.csv").read_bytes() == (tmp_path / "b" / "results.csv").read_bytes()
+
+
+@pytest.mark.unit
+def test_run_keys_identify_the_resolved_scenario(tmp_path):
+    specs = plan(load_experiment(write_exp(tmp_path, BASE)))
+    assert len({s.key for s in specs}) == len(specs)
+    s = specs[3]
+    again = scenario_from_text(s.scenario.to_toml())
+    assert again.to_toml() == s.scenario.to_toml() and run_key(again) == s.key     # round trip
+    assert run_key(s.scenario.with_seed(s.seed + 1)) != s.key
+    assert run_key(s.scenario.replace_block("channel", loss_prob=0.99)) != s.key
+    assert s.name == f"{s.slug}-{s.key[:8]}"
+    assert plan(load_experiment(write_exp(tmp_path, BASE)))[3].key == s.key          # stable
+
+
+@pytest.mark.unit
+def test_progress_is_one_line_with_counts_rate_and_eta():
+    buf = io.StringIO()
+    p = SweepProgress("x", total=10, skipped=2, stream=buf, every_s=0, dashboard="http://127.0.0.1:1/status")
+    p.t0 -= 120.0                                   # two minutes in
+    from world.sweep import RunResult, RunSpec
+    spec = RunSpec(point={}, seed=1, slug="base-s1", scenario=None, key="0" * 64)
+    for _ in range(4):
+        p.update(RunResult(spec=spec, status="completed", metrics={}), running=2)
+    line = p.line()
+    assert line.startswith("sweep x: 6 done, 2 running, 0 failed, 2 remaining of 10 | 2.0 runs/min")
+    assert "ETA 0:02:00" in line and "dashboard http://127.0.0.1:1/status" in line
+    p.update(RunResult(spec=spec, status="failed", metrics={}, error="boom"), running=1)
+    assert "1 failed" in p.line() and "boom" in buf.getvalue()
+
+
+@pytest.mark.unit
 def test_runner_exception_is_a_failed_run_not_a_crash(tmp_path):
     exp = write_exp(tmp_path, BASE.replace("loss_prob = [0.0, 0.3, 0.6]", "loss_prob = [0.0]")
                     .replace("seeds = [1, 2]", "seeds = [1]"))
@@ -165,10 +233,13 @@ def test_runner_exception_is_a_failed_run_not_a_crash(tmp_path):
         raise RuntimeError("no router")
     out = tmp_path / "out"
     assert run_sweep(exp, out=out, jobs=1, runner=boom, stream=io.StringIO()) == 1
-    m = json.loads((out / "runs" / "loss0_delay0-s1" / "metrics.json").read_text())
+    m = json.loads((run_dir_of(out, "loss0_delay0-s1") / "metrics.json").read_text())
     assert m["status"] == "failed" and "no router" in (m["run"]["error"] or "")
+    rows = read_csv(out / "results.csv")
+    assert len(rows) == 2 and all(r["status"] == "failed" and r["error"] == "RuntimeError: no router" for r in rows)
 
 
+@pytest.mark.unit
 def test_intervals():
     m, lo, hi, n = interval([1.0, 2.0, 3.0])
     assert (m, n) == (2.0, 3) and hi - m == pytest.approx(4.302652729911275 * 1.0 / math.sqrt(3))
@@ -178,11 +249,12 @@ def test_intervals():
     assert interval([5.0]) == (5.0, 5.0, 5.0, 1)
 
 
+@pytest.mark.unit
 def test_shipped_experiments_are_valid():
     ld = load_experiment(EXPERIMENTS / "loss_delay.toml")
-    assert ld.info.mode == "processes" and ld.info.seeds == (1, 2, 3, 4, 5)
+    assert ld.info.mode == "processes" and ld.info.seeds == tuple(range(1, 21))     # 20 seeds per cell
     assert ld.grid.axes() == {"loss_prob": (0.0, 0.3, 0.6, 0.9), "delay_s": (0.0, 2.0, 8.0)}
-    assert len(plan(ld)) == 60
+    assert len(plan(ld)) == 240
     smoke = plan(load_experiment(EXPERIMENTS / "smoke.toml"))
     assert len(smoke) == 2 and all(s.scenario.world.t_max_s <= 60 for s in smoke)
 

@@ -2,7 +2,9 @@
 
   auvfleet run SCENARIO [--seed N] [--out DIR] [--inprocess] [--no-report] [--quiet]
   auvfleet report RUN_DIR
-  auvfleet sweep EXPERIMENT [--jobs N] [--out DIR]
+  auvfleet sweep EXPERIMENT [--jobs N | --cluster local:N|tcp://HOST:PORT] [--runner processes|inprocess]
+                 [--seeds N] [--ship] [--out DIR]
+  auvfleet compare SWEEP_DIR --baseline KEY=VALUE [--baseline KEY=VALUE ...] [--metric M ...]
   auvfleet validate SCENARIO
   auvfleet demo [--out DIR]
 
@@ -101,8 +103,30 @@ def cmd_report(args) -> int:
 
 
 def cmd_sweep(args) -> int:
-    from world.sweep import run_sweep
-    return run_sweep(Path(args.experiment), out=Path(args.out) if args.out else None, jobs=args.jobs)
+    from world.sweep import SweepBusy, run_sweep
+    if args.cluster is not None:
+        from world.runtime.cluster import parse_cluster
+        try:
+            parse_cluster(args.cluster)
+        except ValueError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
+    try:
+        return run_sweep(Path(args.experiment), out=Path(args.out) if args.out else None, jobs=args.jobs,
+                         runner=args.runner, cluster=args.cluster, ship=args.ship, seeds=args.seeds)
+    except SweepBusy as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+
+
+def cmd_compare(args) -> int:
+    from world.analysis.compare import CompareError, run_compare
+    try:
+        return run_compare(Path(args.sweep_dir), args.baseline, metrics=args.metric or None,
+                           out=Path(args.out) if args.out else None, markdown=args.markdown)
+    except CompareError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
 
 
 def cmd_validate(args) -> int:
@@ -138,9 +162,26 @@ def main(argv: list[str] | None = None) -> int:
     p.set_defaults(fn=cmd_report)
     p = sub.add_parser("sweep", help="run a grid of channel parameters x seeds")
     p.add_argument("experiment", help="experiment TOML")
-    p.add_argument("--jobs", type=int, default=2, help="runs at the same time")
+    p.add_argument("--jobs", type=int, default=2, help="runs at the same time on this machine (no Dask)")
+    p.add_argument("--cluster", default=None, metavar="local:N|tcp://HOST:PORT",
+                   help="run on Dask: a LocalCluster of N workers, or a running scheduler")
+    p.add_argument("--runner", choices=("processes", "inprocess"), default=None,
+                   help="a real multi-process fleet per run, or one process per run "
+                        "(identical trajectories; default: the experiment's mode)")
+    p.add_argument("--seeds", type=int, default=None, metavar="N", help="only the first N seeds")
+    p.add_argument("--ship", action="store_true",
+                   help="with --cluster: ship every run folder back to this machine even if the "
+                        "workers can see the sweep folder")
     p.add_argument("--out", default=None, help="sweep folder")
     p.set_defaults(fn=cmd_sweep)
+    p = sub.add_parser("compare", help="paired differences of a sweep's cells against a baseline cell")
+    p.add_argument("sweep_dir")
+    p.add_argument("--baseline", action="append", required=True, metavar="KEY=VALUE",
+                   help="the baseline value of a swept parameter (repeat for several)")
+    p.add_argument("--metric", action="append", default=None, help="metric(s) to compare (default: the key ones)")
+    p.add_argument("--out", default=None, help="CSV to write (default SWEEP_DIR/compare-<baseline>.csv)")
+    p.add_argument("--markdown", action="store_true", help="print a Markdown table")
+    p.set_defaults(fn=cmd_compare)
     p = sub.add_parser("validate", help="check a scenario file")
     p.add_argument("scenario")
     p.set_defaults(fn=cmd_validate)

@@ -1,4 +1,4 @@
-"""Comms-degradation sweeps: a grid of channel parameters x seeds, each run a real fleet.
+"""Comms-degradation sweeps: a grid of channel parameters x seeds, each run a fleet run.
 
 Experiment file (TOML; unknown keys and bad values are :class:`config.schema.ConfigError`)::
 
@@ -6,7 +6,7 @@ Experiment file (TOML; unknown keys and bad values are :class:`config.schema.Con
     name = "loss_delay"
     scenario = "sim1"            # built-in name, or a path (relative to this file or the cwd)
     seeds = [1, 2, 3]
-    mode = "processes"           # or "inprocess" (quick tests: every vehicle in one process)
+    mode = "processes"           # default runner: "processes" (real fleet) or "inprocess"
     report = false               # also write each run's figures and report.md
     [grid]                       # any of these, each a list; the full cartesian product is run
     loss_prob = [0.0, 0.3]
@@ -17,28 +17,46 @@ Experiment file (TOML; unknown keys and bad values are :class:`config.schema.Con
 Layout of the sweep folder ``out`` (default ``runs/sweep-NAME``)::
 
     out/experiment.toml         copy of the experiment file
-    out/runs/<slug>-s<seed>/    one run folder per grid point and seed (run.json, logs/, metrics.json)
-    out/results.csv             one row per run: swept parameters, seed, status, every scalar metric
+    out/runs/<cell>-s<seed>-<key8>/   one run folder per grid point and seed (run.json, logs/,
+                                metrics.json, sweep.json); key = sha256 of the resolved scenario
+    out/results.csv             one row per run: swept parameters, seed, status, error, key and every
+                                scalar metric -- a pure function of the experiment (no wall times)
+    out/timing.csv              per run: runner, host, wall time (what results.csv leaves out)
     out/summary.csv             per grid point: mean and 95 % interval over seeds of the key metrics
     out/figures/summary_vs_<param>.png
 
-Each run is launched with its own run id (zenoh namespace, socket), several at a time from a thread
-pool. A run whose folder holds a ``metrics.json`` with status ``completed`` is skipped on restart; any
-other run folder is deleted and run again.
+Every run is keyed by the sha256 of its resolved scenario (seed included): a run whose folder holds a
+``sweep.json`` with that key and status ``completed`` is skipped on restart; anything else is run
+again. Each attempt runs in a fresh folder under ``out/runs/.tmp/`` and is moved into place only when
+it has finished (so a killed attempt never leaves a half-written run behind). A run that fails is
+recorded (status and reason in ``results.csv`` and its ``sweep.json``) and the sweep goes on.
+
+Executors: ``--jobs N`` (no Dask: threads for the multi-process runner, spawned processes for the
+in-process one) or ``--cluster`` (Dask distributed, :mod:`world.runtime.cluster`). Both call
+:func:`run_task`, so their results are equal bit for bit.
 """
 from __future__ import annotations
 
 import csv
+import fcntl
+import hashlib
+import io
 import itertools
 import json
 import math
+import multiprocessing
+import os
 import shutil
+import socket
 import sys
+import tarfile
 import threading
 import time
 import tomllib
-from concurrent.futures import FIRST_COMPLETED, Future, ThreadPoolExecutor, wait
-from dataclasses import dataclass
+import uuid
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, ThreadPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Callable
 
@@ -69,7 +87,8 @@ class ExperimentInfo:
     scenario: str = param("sim1", "-", "-", "built-in scenario name or path of a scenario TOML")
     seeds: tuple[int, ...] = param((1,), "-", "-", "master seeds; every grid point runs once per seed")
     mode: str = param("processes", "-", "issue 7",
-                      "'processes': a real multi-process fleet per run; 'inprocess': one process (tests)")
+                      "default runner (--runner overrides it): 'processes', a real multi-process fleet "
+                      "per run; 'inprocess', one process per run (identical trajectories)")
     report: bool = param(False, "-", "-", "also write each run's figures and report.md")
     description: str = param("", "-", "-", "free text")
 
@@ -115,8 +134,14 @@ class Experiment:
 class RunSpec:
     point: dict[str, float]     # swept parameter -> value
     seed: int
-    slug: str
+    slug: str                   # "<cell>-s<seed>"
     scenario: Any               # config.scenario.Scenario
+    key: str = ""               # sha256 of the resolved scenario TOML (seed included)
+
+    @property
+    def name(self) -> str:
+        """The run's folder name under ``runs/``."""
+        return f"{self.slug}-{self.key[:8]}"
 
 
 @dataclass
@@ -126,6 +151,9 @@ class RunResult:
     metrics: dict
     skipped: bool = False
     wall_s: float = 0.0
+    error: str | None = None
+    host: str = ""
+    runner: str = ""
 
 
 class SweepStopped(Exception):
@@ -223,94 +251,314 @@ def plan(exp: Experiment) -> list[RunSpec]:
         slug = slug_of(point)
         sc = _replace(base, "channel", point, file, f"grid ({slug})") if point else base
         for seed in exp.info.seeds:
-            specs.append(RunSpec(point=point, seed=seed, slug=f"{slug}-s{seed}", scenario=sc.with_seed(seed)))
+            run_sc = sc.with_seed(seed)
+            specs.append(RunSpec(point=point, seed=seed, slug=f"{slug}-s{seed}", scenario=run_sc,
+                                 key=run_key(run_sc)))
     return specs
 
 
+def run_key(scenario) -> str:
+    """The run's identity: sha256 of its resolved scenario TOML (every default filled in, seed included)."""
+    return hashlib.sha256(scenario.to_toml().encode()).hexdigest()
+
+
+def scenario_from_text(text: str, file: str = "<resolved scenario>"):
+    """The scenario of a resolved TOML text (what :func:`run_task` gets, on whatever host)."""
+    from config.scenario import parse_scenario
+    return parse_scenario(tomllib.loads(text), file=file)
+
+
 # --------------------------------------------------------------------------------------------------
-# running
+# one run (the unit of work of every executor)
 # --------------------------------------------------------------------------------------------------
+
+RUNNERS = MODES
+NONDETERMINISTIC = ("wall_s",)         # scalars that depend on the machine, kept out of results.csv
+TMP = ".tmp"                           # out/runs/.tmp: attempts in progress
 
 Runner = Callable[[Any, Path], dict]   # (scenario, run_dir) -> run record (with "status")
 
 
-def launch_runner(stop: threading.Event) -> Runner:
-    """Each run a real multi-process fleet (``world.launcher.launch``), stoppable via ``stop``."""
-    def run(scenario, run_dir: Path) -> dict:
-        from world.launcher import launch
-
-        def on_event(_ev, _sup=None):
-            if stop.is_set():
-                raise SweepStopped("sweep interrupted")
-        return launch(scenario, run_dir, quiet=True, inherit_signals=False, on_event=on_event)
-    return run
+@dataclass(frozen=True)
+class RunTask:
+    """What a worker needs to do one run: plain data, picklable, independent of the client's files."""
+    key: str
+    name: str                  # folder name under runs/
+    scenario_toml: str         # the resolved scenario (seed included)
+    runner: str                # "processes" | "inprocess"
+    report: bool = False
 
 
-def inprocess_runner(stop: threading.Event) -> Runner:
-    """Each run inside this process (``world.inprocess.run_inprocess``); for quick tests."""
-    def run(scenario, run_dir: Path) -> dict:
-        from world.inprocess import run_inprocess
-        from world.launcher import prepare_run_dir
-        prepare_run_dir(scenario, run_dir, "inprocess", {"mode": "inprocess"})
-        t0 = time.monotonic()
-
-        def progress(*_):
-            if stop.is_set():
-                raise SweepStopped("sweep interrupted")
-        status, summary, error = "completed", {}, None
-        try:
-            summary = run_inprocess(scenario, run_dir, progress=progress)
-        except Exception as exc:
-            status, error = "failed", f"{type(exc).__name__}: {exc}"
-        (run_dir / "summary.json").write_text(json.dumps(summary, indent=2, default=float))
-        record = json.loads((run_dir / "run.json").read_text())
-        record.update(status=status, wall_s=time.monotonic() - t0, stop_reason=summary.get("stop_reason"))
-        if error:
-            record["error"] = error
-        (run_dir / "run.json").write_text(json.dumps(record, indent=2))
-        return record
-    return run
+@dataclass
+class Outcome:
+    """What a worker hands back: status, reason, metrics and where the finished folder is."""
+    key: str
+    name: str
+    status: str
+    error: str | None
+    metrics: dict
+    folder: str | None = None          # the finished attempt folder (on the host that ran it)
+    archive: bytes | None = None       # or the folder itself, tar.gz, when it cannot be shared
+    host: str = ""
+    runner: str = ""
+    wall_s: float = 0.0
 
 
-def completed_metrics(run_dir: Path) -> dict | None:
-    """The metrics of a finished run folder, or None if it must be (re)run."""
-    try:
-        m = json.loads((Path(run_dir) / "metrics.json").read_text())
-    except (OSError, ValueError):
-        return None
-    return m if isinstance(m, dict) and m.get("status") == "completed" else None
+def task_of(spec: RunSpec, runner: str, report: bool = False) -> RunTask:
+    return RunTask(key=spec.key, name=spec.name, scenario_toml=spec.scenario.to_toml(), runner=runner,
+                   report=report)
 
 
-def execute(spec: RunSpec, run_dir: Path, runner: Runner, report: bool = False) -> RunResult:
-    """Run one spec in a fresh ``run_dir`` and compute its metrics (never raises)."""
-    from world.metrics import compute_metrics, write_metrics
-    if run_dir.exists():
-        shutil.rmtree(run_dir)       # a stale partial run: its logs would be appended to
-    run_dir.mkdir(parents=True)
+def _stopper(stop: threading.Event | None):
+    def check(*_args):
+        if stop is not None and stop.is_set():
+            raise SweepStopped("sweep interrupted")
+    return check
+
+
+def run_processes(scenario, run_dir: Path, stop: threading.Event | None = None) -> dict:
+    """One real multi-process fleet (``world.launcher.launch``), stoppable via ``stop``."""
+    from world.launcher import launch
+    return launch(scenario, run_dir, quiet=True, inherit_signals=False, on_event=_stopper(stop))
+
+
+def run_here(scenario, run_dir: Path, stop: threading.Event | None = None) -> dict:
+    """One run inside this process (``world.inprocess.run_inprocess``): identical trajectories."""
+    from world.inprocess import run_inprocess
+    from world.launcher import prepare_run_dir
+    prepare_run_dir(scenario, run_dir, "inprocess", {"mode": "inprocess"})
     t0 = time.monotonic()
+    status, summary, error = "completed", {}, None
     try:
-        record = runner(spec.scenario, run_dir) or {}
+        summary = run_inprocess(scenario, run_dir, progress=_stopper(stop))
+    except Exception as exc:
+        status, error = "failed", f"{type(exc).__name__}: {exc}"
+    (run_dir / "summary.json").write_text(json.dumps(summary, indent=2, default=float))
+    record = json.loads((run_dir / "run.json").read_text())
+    record.update(status=status, wall_s=time.monotonic() - t0, stop_reason=summary.get("stop_reason"))
+    if error:
+        record["error"] = error
+    (run_dir / "run.json").write_text(json.dumps(record, indent=2))
+    return record
+
+
+def run_task(task: RunTask, work_root: str | Path, runner: Runner | None = None,
+             stop: threading.Event | None = None) -> Outcome:
+    """Do one run in a fresh attempt folder under ``work_root`` and compute its metrics there.
+
+    Never raises for a failing run (the reason is in the outcome); only an interrupt propagates.
+    ``runner(scenario, run_dir)`` replaces the real runner (tests)."""
+    from world.metrics import compute_metrics, write_metrics
+    folder = Path(work_root) / f"{task.name}.{uuid.uuid4().hex[:8]}"
+    folder.mkdir(parents=True)
+    t0 = time.monotonic()
+    record: dict = {}
+    try:
+        scenario = scenario_from_text(task.scenario_toml, file=f"{task.name}/scenario.toml")
+        if runner is not None:
+            record = runner(scenario, folder) or {}
+        elif task.runner == "processes":
+            record = run_processes(scenario, folder, stop)
+        elif task.runner == "inprocess":
+            record = run_here(scenario, folder, stop)
+        else:
+            record = {"status": "failed", "error": f"unknown runner {task.runner!r}"}
+    except SweepStopped:
+        record = {"status": "interrupted", "error": "SweepStopped: sweep interrupted"}
     except Exception as exc:
         record = {"status": "failed", "error": f"{type(exc).__name__}: {exc}"}
     status = str(record.get("status", "failed"))
-    if "SweepStopped" in str(record.get("error", "")):
+    error = record.get("error")
+    if "SweepStopped" in str(error or ""):
         status = "interrupted"
+    elif status != "completed" and not error:
+        codes = record.get("exit_codes") or {}
+        error = f"stop reason {record.get('stop_reason')!r}, exit codes {codes}" if codes else status
     try:
-        metrics = compute_metrics(run_dir)
+        metrics = compute_metrics(folder)
     except Exception as exc:
         metrics = {"status": status, "scalars": {}, "warnings": [f"metrics failed: {type(exc).__name__}: {exc}"]}
+        if status == "completed":                       # a run we cannot measure is not a result
+            status, error = "failed", f"metrics failed: {type(exc).__name__}: {exc}"
     if metrics.get("status") != status:
         metrics["status"] = status
-        metrics.setdefault("run", {})["error"] = record.get("error")
-        write_metrics(run_dir, metrics)
-    if report and status == "completed":
+        metrics.setdefault("run", {})["error"] = error
+        write_metrics(folder, metrics)
+    if task.report and status == "completed":
         try:
             from world.report import write_report
-            write_report(run_dir)
+            write_report(folder)
         except Exception as exc:      # the metrics are what the sweep needs
-            print(f"sweep: report of {run_dir} failed: {exc}", file=sys.stderr)
-    return RunResult(spec=spec, status=status, metrics=metrics, wall_s=time.monotonic() - t0)
+            print(f"sweep: report of {task.name} failed: {exc}", file=sys.stderr)
+    out = Outcome(key=task.key, name=task.name, status=status, error=error, metrics=metrics,
+                  folder=str(folder), host=socket.gethostname(), runner=task.runner if runner is None else "custom",
+                  wall_s=time.monotonic() - t0)
+    write_sweep_json(folder, out)
+    return out
 
+
+def write_sweep_json(folder: Path, out: Outcome) -> None:
+    info = {"key": out.key, "name": out.name, "status": out.status, "error": out.error,
+            "runner": out.runner, "host": out.host, "wall_s": out.wall_s}
+    tmp = Path(folder) / "sweep.json.tmp"
+    tmp.write_text(json.dumps(info, indent=2))
+    tmp.replace(Path(folder) / "sweep.json")
+
+
+def pack_folder(folder: Path) -> bytes:
+    """A run folder as tar.gz bytes (to ship it to a client that cannot see the worker's disk)."""
+    buf = io.BytesIO()
+    with tarfile.open(fileobj=buf, mode="w:gz", compresslevel=6) as tar:
+        tar.add(folder, arcname=".")
+    return buf.getvalue()
+
+
+def unpack_folder(data: bytes, dest: Path) -> None:
+    dest.mkdir(parents=True)
+    with tarfile.open(fileobj=io.BytesIO(data), mode="r:gz") as tar:
+        tar.extractall(dest, filter="data")
+
+
+def finished_result(spec: RunSpec, run_dir: Path) -> RunResult | None:
+    """The result of a finished run folder with the right key, or None if it must be (re)run."""
+    try:
+        info = json.loads((run_dir / "sweep.json").read_text())
+        m = json.loads((run_dir / "metrics.json").read_text())
+    except (OSError, ValueError):
+        return None
+    if not (isinstance(info, dict) and isinstance(m, dict)) or info.get("key") != spec.key:
+        return None
+    if info.get("status") != "completed" or m.get("status") != "completed":
+        return None
+    return RunResult(spec=spec, status="completed", metrics=m, skipped=True, wall_s=float(info.get("wall_s") or 0),
+                     host=str(info.get("host", "")), runner=str(info.get("runner", "")))
+
+
+def finalize(out: Outcome, spec: RunSpec, runs_dir: Path) -> RunResult:
+    """Move a finished attempt into ``runs_dir/<name>`` (unpacking it if it was shipped) and make its result."""
+    dest = runs_dir / spec.name
+    src: Path | None = None
+    if out.archive is not None:
+        src = runs_dir / TMP / f"{spec.name}.{uuid.uuid4().hex[:8]}.shipped"
+        try:
+            unpack_folder(out.archive, src)
+        except Exception as exc:
+            out = replace(out, status="failed", error=f"shipped run folder unreadable: {exc}")
+            shutil.rmtree(src, ignore_errors=True)
+            src = None
+    elif out.folder and Path(out.folder).is_dir():
+        src = Path(out.folder)
+    if dest.exists():
+        shutil.rmtree(dest)
+    if src is not None:
+        src.rename(dest)
+    else:
+        dest.mkdir(parents=True)
+    write_sweep_json(dest, out)
+    if out.status != "completed" and not (dest / "metrics.json").exists():
+        from world.metrics import write_metrics
+        write_metrics(dest, {**out.metrics, "status": out.status, "run": {"error": out.error}})
+    return RunResult(spec=spec, status=out.status, metrics=out.metrics, wall_s=out.wall_s, error=out.error,
+                     host=out.host, runner=out.runner)
+
+
+def failed_outcome(task: RunTask, error: str) -> Outcome:
+    return Outcome(key=task.key, name=task.name, status="failed", error=error,
+                   metrics={"status": "failed", "scalars": {}}, runner=task.runner)
+
+
+# --------------------------------------------------------------------------------------------------
+# executors: --jobs (here) and --cluster (world.runtime.cluster); the same small interface
+# --------------------------------------------------------------------------------------------------
+
+class LocalExecutor:
+    """``--jobs N`` without Dask. The multi-process runner runs in threads (its fleets are child
+    processes); the in-process runner in N spawned processes (never forked). A pool process that
+    dies takes its run with it: the run is retried (up to ``max_attempts``), then recorded as failed."""
+
+    dashboard: str | None = None
+
+    def __init__(self, jobs: int, runner: str, work_root: Path, custom: Runner | None = None,
+                 max_attempts: int = 3) -> None:
+        self.jobs, self.runner, self.work_root, self.custom = jobs, runner, work_root, custom
+        self.max_attempts = max_attempts
+        self.stop = threading.Event()
+        self.use_processes = custom is None and runner == "inprocess"
+        self.pool = self._new_pool()
+        self.futures: dict[Future, RunTask] = {}
+        self.attempts: dict[str, int] = {}
+        self._retry: list[RunTask] = []
+        self._started = 0
+        self._lock = threading.Lock()
+
+    def _new_pool(self):
+        if self.use_processes:
+            return ProcessPoolExecutor(self.jobs, mp_context=multiprocessing.get_context("spawn"))
+        return ThreadPoolExecutor(self.jobs, thread_name_prefix="sweep")
+
+    def _thread_task(self, task: RunTask) -> Outcome:
+        with self._lock:
+            self._started += 1
+        try:
+            return run_task(task, self.work_root, self.custom, self.stop)
+        finally:
+            with self._lock:
+                self._started -= 1
+
+    def submit(self, task: RunTask) -> None:
+        self.attempts[task.key] = self.attempts.get(task.key, 0) + 1
+        if self.use_processes:
+            fut = self.pool.submit(run_task, task, self.work_root)
+        else:
+            fut = self.pool.submit(self._thread_task, task)
+        self.futures[fut] = task
+
+    def running(self) -> int:
+        if self.use_processes:
+            return sum(f.running() for f in self.futures)
+        return self._started
+
+    def pending(self) -> int:
+        return len(self.futures)
+
+    def poll(self, timeout: float) -> list[tuple[RunTask, Outcome]]:
+        if not self.futures:
+            return []
+        done, _ = wait(list(self.futures), timeout=timeout, return_when=FIRST_COMPLETED)
+        out, broken = [], False
+        for fut in done:
+            task = self.futures.pop(fut)
+            try:
+                out.append((task, fut.result()))
+            except BrokenProcessPool:
+                broken = True
+                if self.attempts[task.key] < self.max_attempts:
+                    self._retry.append(task)
+                else:
+                    out.append((task, failed_outcome(task, f"its worker process died {self.max_attempts} times")))
+            except Exception as exc:        # run_task does not raise for a run; this is a bug or a crash
+                out.append((task, failed_outcome(task, f"{type(exc).__name__}: {exc}")))
+        if broken:       # every future of a broken pool is lost: make a new pool, resubmit
+            lost, self._retry = self._retry, []
+            for fut, task in list(self.futures.items()):
+                lost.append(task)
+                self.futures.pop(fut)
+                self.attempts[task.key] -= 1          # it never ran (or shares the crash's blame once)
+            self.pool.shutdown(wait=False, cancel_futures=True)
+            self.pool = self._new_pool()
+            for task in lost:
+                self.submit(task)
+        return out
+
+    def close(self, cancel: bool = False) -> None:
+        if cancel:
+            self.stop.set()
+        self.pool.shutdown(wait=True, cancel_futures=cancel)
+
+
+# --------------------------------------------------------------------------------------------------
+# progress: one line per sweep
+# --------------------------------------------------------------------------------------------------
 
 def _hms(s: float) -> str:
     s = int(round(s))
@@ -318,31 +566,70 @@ def _hms(s: float) -> str:
 
 
 class SweepProgress:
-    """One line per finished run: done / total, elapsed, ETA."""
+    """One status line for the whole sweep: done / running / failed / remaining, runs per minute,
+    ETA, and the Dask dashboard's address when there is one. On a terminal it is a tqdm line
+    redrawn in place; otherwise a plain line at most every ``every_s`` (and at the end)."""
 
-    def __init__(self, name: str, total: int, skipped: int, stream=sys.stderr) -> None:
+    def __init__(self, name: str, total: int, skipped: int, stream=sys.stderr, every_s: float = 10.0,
+                 dashboard: str | None = None) -> None:
         self.name, self.total, self.skipped, self.stream = name, total, skipped, stream
+        self.every_s, self.dashboard = every_s, dashboard
         self.t0 = time.monotonic()
-        self.new = 0
+        self.completed = skipped          # completed runs (skipped ones included)
         self.failed = 0
+        self.running = 0
+        self.new = 0                      # runs finished in this session (completed or failed)
+        self._last_print = -math.inf
+        self._last_text = ""
+        self.bar = None
+        if getattr(stream, "isatty", lambda: False)():
+            from tqdm import tqdm
+            self.bar = tqdm(total=total, file=stream, bar_format="{desc}", dynamic_ncols=True, leave=True)
 
-    def line(self, res: RunResult | None = None) -> str:
-        done = self.skipped + self.new
+    def line(self) -> str:
         el = time.monotonic() - self.t0
-        left = self.total - done
-        eta = _hms(el / self.new * left) if self.new and left else ("0:00:00" if not left else "?")
-        text = (f"sweep {self.name}: {done}/{self.total} runs done ({self.skipped} skipped, "
-                f"{self.failed} failed), elapsed {_hms(el)}, ETA {eta}")
-        if res is not None:
-            ok = res.metrics.get("scalars", {}).get("success")
-            text += f"  [{res.spec.slug}: {res.status}" + \
-                (f", success {'yes' if ok else 'no'}" if res.status == "completed" else "") + "]"
+        remaining = max(0, self.total - self.completed - self.failed - self.running)
+        rate = self.new / (el / 60.0) if el > 0 and self.new else 0.0
+        left = remaining + self.running
+        eta = "0:00:00" if not left else (_hms(left / rate * 60.0) if rate > 0 else "?")
+        text = (f"sweep {self.name}: {self.completed} done, {self.running} running, {self.failed} failed, "
+                f"{remaining} remaining of {self.total} | {rate:.1f} runs/min | elapsed {_hms(el)} | ETA {eta}")
+        if self.dashboard:
+            text += f" | dashboard {self.dashboard}"
         return text
 
-    def update(self, res: RunResult) -> None:
+    def show(self, force: bool = False) -> None:
+        text = self.line()
+        if self.bar is not None:
+            self.bar.set_description_str(text, refresh=True)
+            return
+        now = time.monotonic()
+        if force or (now - self._last_print >= self.every_s and text != self._last_text):
+            self._last_print, self._last_text = now, text
+            print(text, file=self.stream, flush=True)
+
+    def update(self, res: RunResult, running: int) -> None:
         self.new += 1
-        self.failed += res.status != "completed"
-        print(self.line(res), file=self.stream, flush=True)
+        self.running = running
+        if res.status == "completed":
+            self.completed += 1
+        else:
+            self.failed += 1
+            self.note(f"sweep {self.name}: run {res.spec.name} {res.status}: {res.error}")
+        self.show()
+
+    def note(self, text: str) -> None:
+        if self.bar is not None:
+            self.bar.write(text, file=self.stream)
+        else:
+            print(text, file=self.stream, flush=True)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.set_description_str(self.line(), refresh=True)
+            self.bar.close()
+        else:
+            self.show(force=True)
 
 
 # --------------------------------------------------------------------------------------------------
@@ -360,21 +647,33 @@ def _cell(v: Any) -> Any:
 
 
 def result_rows(results: list[RunResult], axes: list[str]) -> tuple[list[str], list[dict]]:
+    """results.csv: a pure function of the experiment and the code (sorted; no wall times or hosts),
+    so the same sweep run by any executor gives the same file byte for byte."""
+    results = sorted(results, key=lambda r: (tuple(r.spec.point[a] for a in axes), r.spec.seed))
     scalar_keys: list[str] = []
     for r in results:
         for k in r.metrics.get("scalars", {}):
-            if k not in scalar_keys:
+            if k not in scalar_keys and k not in NONDETERMINISTIC:
                 scalar_keys.append(k)
-    cols = [*axes, "seed", "status", "run", "stop_reason", *scalar_keys]
+    cols = [*axes, "seed", "status", "error", "run", "key", "stop_reason", *scalar_keys]
     rows = []
-    for r in sorted(results, key=lambda r: (tuple(r.spec.point[a] for a in axes), r.spec.seed)):
+    for r in results:
         s = r.metrics.get("scalars", {})
         row = {a: r.spec.point[a] for a in axes}
-        row.update(seed=r.spec.seed, status=r.status, run=f"runs/{r.spec.slug}",
+        err = r.error if r.error is not None else (r.metrics.get("run") or {}).get("error")
+        row.update(seed=r.spec.seed, status=r.status, error="" if r.status == "completed" else (err or ""),
+                   run=f"runs/{r.spec.name}", key=r.spec.key,
                    stop_reason=(r.metrics.get("run") or {}).get("stop_reason") or "")
         row.update({k: _cell(s.get(k)) for k in scalar_keys})
         rows.append(row)
     return cols, rows
+
+
+def timing_rows(results: list[RunResult], axes: list[str]) -> tuple[list[str], list[dict]]:
+    results = sorted(results, key=lambda r: (tuple(r.spec.point[a] for a in axes), r.spec.seed))
+    cols = ["run", "status", "runner", "host", "wall_s", "skipped"]
+    return cols, [{"run": f"runs/{r.spec.name}", "status": r.status, "runner": r.runner, "host": r.host,
+                   "wall_s": f"{r.wall_s:.3f}", "skipped": int(r.skipped)} for r in results]
 
 
 def write_csv(path: Path, cols: list[str], rows: list[dict]) -> Path:
@@ -484,6 +783,7 @@ def summary_plots(results: list[RunResult], axes_values: dict[str, tuple], figdi
 def write_outputs(out: Path, exp: Experiment, results: list[RunResult], plots: bool = True) -> None:
     axes = list(exp.grid.axes())
     write_csv(out / "results.csv", *result_rows(results, axes))
+    write_csv(out / "timing.csv", *timing_rows(results, axes))
     if plots:
         write_csv(out / "summary.csv", *summarize(results, axes))
         if results:
@@ -494,63 +794,111 @@ def write_outputs(out: Path, exp: Experiment, results: list[RunResult], plots: b
 # the sweep
 # --------------------------------------------------------------------------------------------------
 
+class SweepBusy(RuntimeError):
+    """Another sweep process holds the sweep folder."""
+
+
+def _lock(out: Path):
+    fh = open(out / ".lock", "w")
+    try:
+        fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        fh.close()
+        raise SweepBusy(f"{out}: another sweep is running in this folder") from None
+    return fh
+
+
 def run_sweep(experiment_path: str | Path, out: str | Path | None = None, jobs: int = 2, *,
-              runner: Runner | None = None, stream=sys.stderr) -> int:
+              runner: str | Runner | None = None, cluster: Any = None, ship: bool = False,
+              seeds: int | None = None, stream=sys.stderr, progress_every_s: float = 10.0) -> int:
     """Run (or resume) the experiment. Returns 0 if every run completed, 1 if some did not, 130 if
-    interrupted. ``runner(scenario, run_dir) -> record`` replaces the real one (tests)."""
+    interrupted.
+
+    ``runner``: "processes" | "inprocess" (default: the experiment's ``mode``), or a callable
+    ``runner(scenario, run_dir) -> record`` that replaces the real one (tests; threads only).
+    ``cluster``: None (``jobs`` at a time on this machine), "local:N", "tcp://HOST:PORT", or a
+    ``distributed.Client``. ``ship``: always ship run folders back instead of writing them in place.
+    ``seeds``: run only the first N seeds of the experiment."""
     exp = load_experiment(experiment_path)
-    if not isinstance(jobs, int) or jobs < 1:
-        raise ConfigError(str(experiment_path), "jobs", f"must be an integer >= 1, got {jobs!r}")
+    file = str(experiment_path)
+    if not isinstance(jobs, int) or isinstance(jobs, bool) or jobs < 1:
+        raise ConfigError(file, "jobs", f"must be an integer >= 1, got {jobs!r}")
+    custom = runner if callable(runner) else None
+    runner_name = exp.info.mode if runner is None or custom is not None else runner
+    if runner_name not in RUNNERS:
+        raise ConfigError(file, "runner", f"must be one of {list(RUNNERS)}, got {runner_name!r}")
+    if seeds is not None and (not isinstance(seeds, int) or seeds < 1):
+        raise ConfigError(file, "seeds", f"must be an integer >= 1, got {seeds!r}")
     specs = plan(exp)
+    if seeds is not None:
+        keep = set(exp.info.seeds[:seeds])
+        specs = [s for s in specs if s.seed in keep]
     out = Path(out) if out is not None else Path("runs") / f"sweep-{exp.info.name}"
-    (out / "runs").mkdir(parents=True, exist_ok=True)
+    runs_dir = out / "runs"
+    runs_dir.mkdir(parents=True, exist_ok=True)
+    lock = _lock(out)
+    try:
+        return _sweep(exp, specs, out, runs_dir, jobs, runner_name, custom, cluster, ship, stream,
+                      progress_every_s)
+    finally:
+        lock.close()
+
+
+def _sweep(exp, specs, out, runs_dir, jobs, runner_name, custom, cluster, ship, stream, every_s) -> int:
     if exp.path.resolve() != (out / "experiment.toml").resolve():
         shutil.copyfile(exp.path, out / "experiment.toml")
-    stop = threading.Event()
-    if runner is None:
-        runner = launch_runner(stop) if exp.info.mode == "processes" else inprocess_runner(stop)
-
+    shutil.rmtree(runs_dir / TMP, ignore_errors=True)      # attempts of an earlier, killed sweep
+    (runs_dir / TMP).mkdir()
     results: list[RunResult] = []
     todo: list[RunSpec] = []
     for spec in specs:
-        m = completed_metrics(out / "runs" / spec.slug)
-        if m is not None:
-            results.append(RunResult(spec=spec, status="completed", metrics=m, skipped=True))
+        r = finished_result(spec, runs_dir / spec.name)
+        if r is not None:
+            results.append(r)
         else:
             todo.append(spec)
-    prog = SweepProgress(exp.info.name, len(specs), len(results), stream)
-    print(f"sweep {exp.info.name}: {len(specs)} runs ({len(grid_points(exp.grid))} grid points x "
-          f"{len(exp.info.seeds)} seeds, mode {exp.info.mode}), {len(results)} already completed, "
-          f"{len(todo)} to run, {jobs} at a time -> {out}", file=stream, flush=True)
+    by_key = {s.key: s for s in todo}
+    if cluster is None:
+        executor: Any = LocalExecutor(jobs, runner_name, (runs_dir / TMP).resolve(), custom)
+        where = f"{jobs} at a time here"
+    else:
+        if custom is not None:
+            raise ValueError("a custom runner cannot be shipped to a cluster")
+        from world.runtime.cluster import DaskExecutor
+        executor = DaskExecutor(cluster, out, ship=ship)
+        where = f"on Dask {executor.describe()}"
+    n_points = len({s.slug.rsplit('-s', 1)[0] for s in specs})
+    n_seeds = len({s.seed for s in specs})
+    prog = SweepProgress(exp.info.name, len(specs), len(results), stream, every_s, executor.dashboard)
+    prog.note(f"sweep {exp.info.name}: {len(specs)} runs ({n_points} grid points x {n_seeds} seeds, "
+              f"runner {runner_name}), {len(results)} already completed, {len(todo)} to run, {where} -> {out}")
     interrupted = False
-    pool = ThreadPoolExecutor(max_workers=jobs, thread_name_prefix="sweep")
     try:
-        futures: set[Future] = {pool.submit(execute, s, out / "runs" / s.slug, runner, exp.info.report)
-                                for s in todo}
-        pending = set(futures)
-        while pending:
-            finished, pending = wait(pending, timeout=0.5, return_when=FIRST_COMPLETED)
-            for fut in finished:
-                res = fut.result()
+        for spec in todo:
+            executor.submit(task_of(spec, runner_name, exp.info.report))
+        prog.show(force=True)
+        while executor.pending():
+            finished = executor.poll(1.0)
+            for task, outcome in finished:
+                spec = by_key[task.key]
+                if outcome.status == "interrupted":
+                    continue
+                res = finalize(outcome, spec, runs_dir)
                 results.append(res)
-                prog.update(res)
+                prog.update(res, executor.running())
+            if finished:
                 write_outputs(out, exp, results, plots=False)
+            else:
+                prog.running = executor.running()
+                prog.show()
     except KeyboardInterrupt:
         interrupted = True
-        stop.set()
-        print(f"sweep {exp.info.name}: interrupted, stopping the running fleets ...", file=stream, flush=True)
-        for fut in futures:
-            fut.cancel()
-        for fut in futures:
-            if not fut.cancelled():
-                try:
-                    res = fut.result()
-                except Exception:
-                    continue
-                if res not in results:
-                    results.append(res)
+        prog.note(f"sweep {exp.info.name}: interrupted, stopping the running fleets ...")
+        executor.close(cancel=True)
     finally:
-        pool.shutdown(wait=True, cancel_futures=True)
+        executor.close()
+        prog.close()
+        shutil.rmtree(runs_dir / TMP, ignore_errors=True)
     write_outputs(out, exp, results)
     n_ok = sum(r.status == "completed" for r in results)
     print(f"sweep {exp.info.name}: {n_ok}/{len(specs)} runs completed; results in {out / 'results.csv'}",
