@@ -13,6 +13,7 @@ import io
 import json
 import math
 import threading
+import time
 from pathlib import Path
 
 import numpy as np
@@ -22,6 +23,14 @@ from config.schema import ConfigError
 from test_metrics import make_run
 from world.sweep import (RunTask, SweepProgress, grid_points, interval, load_experiment, plan, run_key,
                          run_sweep, scenario_from_text, slug_of)
+
+def _dask_available() -> bool:
+    try:
+        import distributed  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
 
 ROOT = Path(__file__).resolve().parents[1]
 EXPERIMENTS = ROOT / "config" / "experiments"
@@ -259,10 +268,7 @@ def test_shipped_experiments_are_valid():
     assert len(smoke) == 2 and all(s.scenario.world.t_max_s <= 60 for s in smoke)
 
 
-@pytest.mark.system
-def test_smoke_sweep_with_real_fleets(tmp_path):
-    out = tmp_path / "smoke"
-    assert run_sweep(EXPERIMENTS / "smoke.toml", out=out, jobs=2, stream=io.StringIO()) == 0
+def _check_smoke(out: Path) -> list[dict]:
     rows = read_csv(out / "results.csv")
     assert len(rows) == 2 and all(r["status"] == "completed" for r in rows)
     by_loss = {float(r["loss_prob"]): r for r in rows}
@@ -270,3 +276,177 @@ def test_smoke_sweep_with_real_fleets(tmp_path):
     assert float(by_loss[0.5]["delivered_ratio"]) < 0.9
     for r in rows:
         assert float(r["t_end_s"]) == pytest.approx(30.0) and int(r["n_alive_end"]) == 4
+    return rows
+
+
+@pytest.mark.system
+def test_smoke_sweep_with_real_fleets(tmp_path):
+    out = tmp_path / "smoke"
+    assert run_sweep(EXPERIMENTS / "smoke.toml", out=out, jobs=2, stream=io.StringIO()) == 0
+    _check_smoke(out)
+
+
+@pytest.mark.system
+@pytest.mark.slow
+@pytest.mark.skipif(not _dask_available(), reason="needs the [cluster] extra (dask distributed)")
+def test_dask_sweep_survives_a_killed_worker_and_equals_jobs(tmp_path):
+    """A 2-worker LocalCluster runs smoke.toml (real multi-process fleets); the worker process that
+    holds a run is SIGKILLed once that run's fleet is ticking; the run is retried on a worker, the
+    sweep completes, its results.csv equals a --jobs 2 sweep's byte for byte, and the killed
+    attempt's orphaned fleet exits by itself."""
+    import os
+    import signal
+
+    import psutil
+    from distributed import Client, LocalCluster
+
+    ref = tmp_path / "jobs"
+    assert run_sweep(EXPERIMENTS / "smoke.toml", out=ref, jobs=2, stream=io.StringIO()) == 0
+    _check_smoke(ref)
+
+    out = tmp_path / "dask"
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
+                      dashboard_address=None, silence_logs=40) as cluster, Client(cluster) as client:
+        result: dict = {}
+        th = threading.Thread(target=lambda: result.update(
+            code=run_sweep(EXPERIMENTS / "smoke.toml", out=out, cluster=client, stream=io.StringIO())))
+        th.start()
+        # wait (event: a worker holds a run whose fleet is ticking), then SIGKILL that worker
+        killed = None
+        deadline = time.monotonic() + 120.0
+        while killed is None and time.monotonic() < deadline and th.is_alive():
+            for worker in sorted(w for w, ks in client.processing().items() if ks):
+                pid = client.run(os.getpid, workers=[worker])[worker]
+                kids = psutil.Process(pid).children(recursive=True)
+                dirs = {c.cmdline()[c.cmdline().index("--run-dir") + 1] for c in kids
+                        if "--run-dir" in c.cmdline() and "world" in c.cmdline()}
+                if any((Path(d) / "logs" / "world.msgpack").exists() and
+                       (Path(d) / "logs" / "world.msgpack").stat().st_size > 0 for d in dirs):
+                    os.kill(pid, signal.SIGKILL)
+                    killed = (worker, {Path(d).name for d in dirs}, kids)
+                    break
+            else:
+                th.join(0.05)
+        assert killed is not None, "no run was seen mid-flight"
+        th.join(300.0)
+        assert not th.is_alive() and result["code"] == 0
+    rows = _check_smoke(out)
+    assert (out / "results.csv").read_bytes() == (ref / "results.csv").read_bytes()
+    finals = {json.loads((out / r["run"] / "sweep.json").read_text())["attempt"] for r in rows}
+    assert len(finals) == 2 and not (finals & killed[1])      # the killed attempt was redone
+    # the killed worker's orphaned fleet (world + vehicles) exits by itself
+    _, orphans = psutil.wait_procs(killed[2], timeout=30.0)
+    assert not orphans, f"orphaned fleet processes still running: {[p.pid for p in orphans]}"
+
+
+# --------------------------------------------------------------------------------------------------
+# common random numbers across cells
+# --------------------------------------------------------------------------------------------------
+
+class _Recording:
+    """A numpy Generator that records every draw (stream name -> list of arrays)."""
+
+    def __init__(self, gen, log: list):
+        self._gen, self._log = gen, log
+
+    def __getattr__(self, name):
+        attr = getattr(self._gen, name)
+        if not callable(attr):
+            return attr
+
+        def draw(*a, **k):
+            v = attr(*a, **k)
+            self._log.append(np.array(v, copy=True))
+            return v
+        return draw
+
+
+def _record_streams(monkeypatch) -> dict:
+    """Patch every module's ``rng`` that is ``config.seeding.rng`` with a recording one."""
+    import sys
+
+    import config.seeding as seeding
+    real = seeding.rng
+    streams: dict = {}
+
+    def recording_rng(seed, *names):
+        log = streams.setdefault((seed, *names), [])
+        return _Recording(real(seed, *names), log)
+    for mod in list(sys.modules.values()):
+        if getattr(mod, "rng", None) is real:
+            monkeypatch.setattr(mod, "rng", recording_rng)
+    return streams
+
+
+@pytest.mark.integration
+def test_same_seed_shares_every_non_channel_stream_across_cells(tmp_path, monkeypatch):
+    """Two cells of a sweep (perfect channel vs heavy loss + delay), same seed: every random stream
+    outside config.seeding.CHANNEL_STREAMS draws exactly the same numbers, while the channel (and so
+    the trajectories) differ. This is what makes paired comparisons by seed valid."""
+    import vehicle.agent  # noqa: F401  (the modules holding rng must be imported before patching)
+    import comms.channel  # noqa: F401
+    from config.seeding import CHANNEL_STREAMS
+    from world.inprocess import run_inprocess
+    from world.runlog import load_run
+
+    body = BASE.replace("loss_prob = [0.0, 0.3, 0.6]", "loss_prob = [0.0, 0.6]") \
+        .replace("delay_s = [0.0, 2.0]", "delay_s = [0.0, 4.0]").replace("world.t_max_s = 60.0", "world.t_max_s = 25.0")
+    specs = plan(load_experiment(write_exp(tmp_path, body)))
+    a = next(s for s in specs if s.point == {"loss_prob": 0.0, "delay_s": 0.0} and s.seed == 2)
+    b = next(s for s in specs if s.point == {"loss_prob": 0.6, "delay_s": 4.0} and s.seed == 2)
+    recs, trajs = [], []
+    for spec in (a, b):
+        streams = _record_streams(monkeypatch)
+        run_inprocess(spec.scenario, tmp_path / spec.name)
+        monkeypatch.undo()
+        recs.append(streams)
+        logs = load_run(tmp_path / spec.name)
+        trajs.append(np.array([r["x"] for r in logs.vehicles[1].by_kind["step"]]))
+    ra, rb = recs
+    assert set(ra) == set(rb)
+    non_channel = [k for k in ra if k[1] not in CHANNEL_STREAMS]
+    assert {k[1:] for k in non_channel} >= {("vehicle", v, s) for v in range(4) for s in ("measurement", "process")}
+    for k in non_channel:
+        assert len(ra[k]) == len(rb[k]) > 100, k
+        assert all(np.array_equal(x, y) for x, y in zip(ra[k], rb[k])), f"stream {k} differs across cells"
+    assert trajs[0].shape == trajs[1].shape and not np.array_equal(trajs[0], trajs[1])
+
+
+# --------------------------------------------------------------------------------------------------
+# executors with real fleets: --jobs and Dask give the same results
+# --------------------------------------------------------------------------------------------------
+
+TINY = """
+[experiment]
+name = "tiny"
+scenario = "sim1"
+seeds = [1, 2]
+mode = "inprocess"
+[grid]
+loss_prob = [0.0, 0.5]
+[overrides]
+world.t_max_s = 12.0
+"""
+
+
+@pytest.mark.integration
+@pytest.mark.slow
+@pytest.mark.skipif(not _dask_available(), reason="needs the [cluster] extra (dask distributed)")
+def test_inprocess_runs_on_a_local_dask_cluster_equal_jobs_runs(tmp_path):
+    """--runner inprocess: spawned pool processes (--jobs 2) and a 2-worker Dask LocalCluster
+    (run folders shipped back as archives) give byte-identical results.csv; re-running skips."""
+    exp = write_exp(tmp_path, TINY)
+    assert run_sweep(exp, out=tmp_path / "jobs", jobs=2, stream=io.StringIO()) == 0
+    err = io.StringIO()
+    assert run_sweep(exp, out=tmp_path / "dask", cluster="local:2", ship=True, stream=err) == 0
+    a, b = (tmp_path / "jobs" / "results.csv").read_bytes(), (tmp_path / "dask" / "results.csv").read_bytes()
+    assert a == b
+    rows = read_csv(tmp_path / "dask" / "results.csv")
+    assert len(rows) == 4 and all(r["status"] == "completed" for r in rows)
+    assert all((tmp_path / "dask" / r["run"] / "logs" / "world.msgpack").stat().st_size > 0 for r in rows)
+    hosts = {r["host"] for r in read_csv(tmp_path / "dask" / "timing.csv")}
+    assert all("tcp://127.0.0.1:" in h for h in hosts)                      # ran on Dask workers
+    assert not (tmp_path / "dask" / ".sweep-token").exists()
+    err2 = io.StringIO()
+    assert run_sweep(exp, out=tmp_path / "dask", cluster="local:1", stream=err2) == 0
+    assert "4 already completed, 0 to run" in err2.getvalue()

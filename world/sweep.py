@@ -302,6 +302,7 @@ class Outcome:
     host: str = ""
     runner: str = ""
     wall_s: float = 0.0
+    attempt: str = ""                  # the attempt folder's name (one per try)
 
 
 def task_of(spec: RunSpec, runner: str, report: bool = False) -> RunTask:
@@ -392,14 +393,14 @@ def run_task(task: RunTask, work_root: str | Path, runner: Runner | None = None,
             print(f"sweep: report of {task.name} failed: {exc}", file=sys.stderr)
     out = Outcome(key=task.key, name=task.name, status=status, error=error, metrics=metrics,
                   folder=str(folder), host=socket.gethostname(), runner=task.runner if runner is None else "custom",
-                  wall_s=time.monotonic() - t0)
+                  wall_s=time.monotonic() - t0, attempt=folder.name)
     write_sweep_json(folder, out)
     return out
 
 
 def write_sweep_json(folder: Path, out: Outcome) -> None:
     info = {"key": out.key, "name": out.name, "status": out.status, "error": out.error,
-            "runner": out.runner, "host": out.host, "wall_s": out.wall_s}
+            "runner": out.runner, "host": out.host, "wall_s": out.wall_s, "attempt": out.attempt}
     tmp = Path(folder) / "sweep.json.tmp"
     tmp.write_text(json.dumps(info, indent=2))
     tmp.replace(Path(folder) / "sweep.json")
