@@ -21,7 +21,7 @@ import pytest
 
 from config.schema import ConfigError
 from test_metrics import make_run
-from world.sweep import (RunTask, SweepProgress, grid_points, interval, load_experiment, plan, run_key,
+from world.runtime.sweep import (RunTask, SweepProgress, grid_points, interval, load_experiment, plan, run_key,
                          run_sweep, scenario_from_text, slug_of)
 
 def _dask_available() -> bool:
@@ -222,7 +222,7 @@ def test_progress_is_one_line_with_counts_rate_and_eta():
     buf = io.StringIO()
     p = SweepProgress("x", total=10, skipped=2, stream=buf, every_s=0, dashboard="http://127.0.0.1:1/status")
     p.t0 -= 120.0                                   # two minutes in
-    from world.sweep import RunResult, RunSpec
+    from world.runtime.sweep import RunResult, RunSpec
     spec = RunSpec(point={}, seed=1, slug="base-s1", scenario=None, key="0" * 64)
     for _ in range(4):
         p.update(RunResult(spec=spec, status="completed", metrics={}), running=2)
@@ -386,8 +386,8 @@ def test_same_seed_shares_every_non_channel_stream_across_cells(tmp_path, monkey
     import vehicle.agent  # noqa: F401  (the modules holding rng must be imported before patching)
     import comms.channel  # noqa: F401
     from config.seeding import CHANNEL_STREAMS
-    from world.inprocess import run_inprocess
-    from world.runlog import load_run
+    from world.runtime.inprocess import run_inprocess
+    from world.analysis.rundata import load_run
 
     body = BASE.replace("loss_prob = [0.0, 0.3, 0.6]", "loss_prob = [0.0, 0.6]") \
         .replace("delay_s = [0.0, 2.0]", "delay_s = [0.0, 4.0]").replace("world.t_max_s = 60.0", "world.t_max_s = 25.0")

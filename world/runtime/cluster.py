@@ -4,7 +4,7 @@
 processes on this machine (loopback only); ``--cluster tcp://HOST:PORT`` connects to a running
 scheduler (started by hand, over ssh, or by dask-jobqueue on Slurm; see the README).
 
-Each Dask task is one fleet run, :func:`world.sweep.run_task` on the worker: the worker launches the
+Each Dask task is one fleet run, :func:`world.runtime.sweep.run_task` on the worker: the worker launches the
 world and vehicle processes locally, each run in its own zenoh namespace and socket (or, with the
 in-process runner, runs the fleet inside the worker process). Where the run folder goes:
 
@@ -30,7 +30,7 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
-from world.sweep import Outcome, RunTask, failed_outcome, pack_folder, run_task
+from world.runtime.sweep import Outcome, RunTask, failed_outcome, pack_folder, run_task
 
 TOKEN_FILE = ".sweep-token"
 
@@ -85,7 +85,7 @@ def worker_task(task: RunTask, sweep_dir: str, token: str, ship: bool) -> Outcom
 
 
 class DaskExecutor:
-    """The executor interface of :func:`world.sweep.run_sweep` over a Dask cluster."""
+    """The executor interface of :func:`world.runtime.sweep.run_sweep` over a Dask cluster."""
 
     def __init__(self, cluster: Any, sweep_dir: Path, ship: bool = False) -> None:
         distributed = _import_distributed()

@@ -318,15 +318,15 @@ def _stopper(stop: threading.Event | None):
 
 
 def run_processes(scenario, run_dir: Path, stop: threading.Event | None = None) -> dict:
-    """One real multi-process fleet (``world.launcher.launch``), stoppable via ``stop``."""
-    from world.launcher import launch
+    """One real multi-process fleet (``world.runtime.launcher.launch``), stoppable via ``stop``."""
+    from world.runtime.launcher import launch
     return launch(scenario, run_dir, quiet=True, inherit_signals=False, on_event=_stopper(stop))
 
 
 def run_here(scenario, run_dir: Path, stop: threading.Event | None = None) -> dict:
-    """One run inside this process (``world.inprocess.run_inprocess``): identical trajectories."""
-    from world.inprocess import run_inprocess
-    from world.launcher import prepare_run_dir
+    """One run inside this process (``world.runtime.inprocess.run_inprocess``): identical trajectories."""
+    from world.runtime.inprocess import run_inprocess
+    from world.runtime.launcher import prepare_run_dir
     prepare_run_dir(scenario, run_dir, "inprocess", {"mode": "inprocess"})
     t0 = time.monotonic()
     status, summary, error = "completed", {}, None
@@ -349,7 +349,7 @@ def run_task(task: RunTask, work_root: str | Path, runner: Runner | None = None,
 
     Never raises for a failing run (the reason is in the outcome); only an interrupt propagates.
     ``runner(scenario, run_dir)`` replaces the real runner (tests)."""
-    from world.metrics import compute_metrics, write_metrics
+    from world.analysis.metrics import compute_metrics, write_metrics
     folder = Path(work_root) / f"{task.name}.{uuid.uuid4().hex[:8]}"
     folder.mkdir(parents=True)
     t0 = time.monotonic()
@@ -387,7 +387,7 @@ def run_task(task: RunTask, work_root: str | Path, runner: Runner | None = None,
         write_metrics(folder, metrics)
     if task.report and status == "completed":
         try:
-            from world.report import write_report
+            from world.analysis.report import write_report
             write_report(folder)
         except Exception as exc:      # the metrics are what the sweep needs
             print(f"sweep: report of {task.name} failed: {exc}", file=sys.stderr)
@@ -457,7 +457,7 @@ def finalize(out: Outcome, spec: RunSpec, runs_dir: Path) -> RunResult:
         dest.mkdir(parents=True)
     write_sweep_json(dest, out)
     if out.status != "completed" and not (dest / "metrics.json").exists():
-        from world.metrics import write_metrics
+        from world.analysis.metrics import write_metrics
         write_metrics(dest, {**out.metrics, "status": out.status, "run": {"error": out.error}})
     return RunResult(spec=spec, status=out.status, metrics=out.metrics, wall_s=out.wall_s, error=out.error,
                      host=out.host, runner=out.runner)
