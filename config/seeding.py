@@ -16,7 +16,6 @@ import hashlib
 
 import numpy as np
 
-
 CHANNEL_STREAMS = frozenset({"channel", "medium"})   # first names of the link's own streams
 
 

@@ -18,11 +18,21 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from test_metrics import make_run
 
 from config.schema import ConfigError
-from test_metrics import make_run
-from world.runtime.sweep import (RunTask, SweepProgress, grid_points, interval, load_experiment, plan, run_key,
-                         run_sweep, scenario_from_text, slug_of)
+from world.runtime.sweep import (
+    SweepProgress,
+    grid_points,
+    interval,
+    load_experiment,
+    plan,
+    run_key,
+    run_sweep,
+    scenario_from_text,
+    slug_of,
+)
+
 
 def _dask_available() -> bool:
     try:
@@ -365,7 +375,7 @@ def _record_streams(monkeypatch) -> dict:
     """Patch every module's ``rng`` that is ``config.seeding.rng`` with a recording one."""
     import sys
 
-    import config.seeding as seeding
+    from config import seeding
     real = seeding.rng
     streams: dict = {}
 
@@ -383,11 +393,11 @@ def test_same_seed_shares_every_non_channel_stream_across_cells(tmp_path, monkey
     """Two cells of a sweep (perfect channel vs heavy loss + delay), same seed: every random stream
     outside config.seeding.CHANNEL_STREAMS draws exactly the same numbers, while the channel (and so
     the trajectories) differ. This is what makes paired comparisons by seed valid."""
-    import vehicle.agent  # noqa: F401  (the modules holding rng must be imported before patching)
     import comms.channel  # noqa: F401
+    import vehicle.agent  # noqa: F401  (the modules holding rng must be imported before patching)
     from config.seeding import CHANNEL_STREAMS
-    from world.runtime.inprocess import run_inprocess
     from world.analysis.rundata import load_run
+    from world.runtime.inprocess import run_inprocess
 
     body = BASE.replace("loss_prob = [0.0, 0.3, 0.6]", "loss_prob = [0.0, 0.6]") \
         .replace("delay_s = [0.0, 2.0]", "delay_s = [0.0, 4.0]").replace("world.t_max_s = 60.0", "world.t_max_s = 25.0")
@@ -450,3 +460,39 @@ def test_inprocess_runs_on_a_local_dask_cluster_equal_jobs_runs(tmp_path):
     err2 = io.StringIO()
     assert run_sweep(exp, out=tmp_path / "dask", cluster="local:1", stream=err2) == 0
     assert "4 already completed, 0 to run" in err2.getvalue()
+
+
+@pytest.mark.integration
+@pytest.mark.slow
+def test_jobs_sweep_survives_a_killed_pool_process(tmp_path):
+    """--jobs 2 --runner inprocess: SIGKILL a pool process while it runs a fleet; the pool is
+    rebuilt, the lost runs are redone, results equal an undisturbed sweep's."""
+    import os
+    import signal
+
+    import psutil
+    exp = write_exp(tmp_path, TINY.replace("world.t_max_s = 12.0", "world.t_max_s = 40.0")
+                    .replace("seeds = [1, 2]", "seeds = [1]"))
+    ref = tmp_path / "ref"
+    assert run_sweep(exp, out=ref, jobs=2, stream=io.StringIO()) == 0
+    out = tmp_path / "out"
+    result: dict = {}
+    log = io.StringIO()
+    th = threading.Thread(target=lambda: result.update(code=run_sweep(exp, out=out, jobs=2, stream=log)))
+    th.start()
+    me = psutil.Process()
+    killed = None
+    deadline = time.monotonic() + 120.0
+    while killed is None and time.monotonic() < deadline and th.is_alive():
+        logs = [p for p in (out / "runs" / ".tmp").glob("*/logs/world.msgpack") if p.stat().st_size > 0]
+        pool = [c for c in me.children() if "spawn" in " ".join(c.cmdline())]
+        if logs and pool:
+            os.kill(pool[0].pid, signal.SIGKILL)
+            killed = pool[0].pid
+        else:
+            th.join(0.05)
+    assert killed is not None
+    th.join(300.0)
+    assert not th.is_alive() and result["code"] == 0
+    assert "a pool process died" in log.getvalue()
+    assert (out / "results.csv").read_bytes() == (ref / "results.csv").read_bytes()

@@ -45,7 +45,6 @@ import itertools
 import json
 import math
 import multiprocessing
-import os
 import shutil
 import socket
 import sys
@@ -54,11 +53,18 @@ import threading
 import time
 import tomllib
 import uuid
-from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, ThreadPoolExecutor, wait
+from collections.abc import Callable
+from concurrent.futures import (
+    FIRST_COMPLETED,
+    Future,
+    ProcessPoolExecutor,
+    ThreadPoolExecutor,
+    wait,
+)
 from concurrent.futures.process import BrokenProcessPool
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
@@ -475,7 +481,9 @@ def failed_outcome(task: RunTask, error: str) -> Outcome:
 class LocalExecutor:
     """``--jobs N`` without Dask. The multi-process runner runs in threads (its fleets are child
     processes); the in-process runner in N spawned processes (never forked). A pool process that
-    dies takes its run with it: the run is retried (up to ``max_attempts``), then recorded as failed."""
+    dies breaks the pool: a new pool is made and every run in flight is resubmitted, unless it has
+    already been started ``max_attempts`` times (counted by its attempt folders); then it is
+    recorded as failed."""
 
     dashboard: str | None = None
 
@@ -487,9 +495,8 @@ class LocalExecutor:
         self.use_processes = custom is None and runner == "inprocess"
         self.pool = self._new_pool()
         self.futures: dict[Future, RunTask] = {}
-        self.attempts: dict[str, int] = {}
-        self._retry: list[RunTask] = []
         self._started = 0
+        self.notes: list[str] = []          # events worth a line (drained by the sweep)
         self._lock = threading.Lock()
 
     def _new_pool(self):
@@ -507,7 +514,6 @@ class LocalExecutor:
                 self._started -= 1
 
     def submit(self, task: RunTask) -> None:
-        self.attempts[task.key] = self.attempts.get(task.key, 0) + 1
         if self.use_processes:
             fut = self.pool.submit(run_task, task, self.work_root)
         else:
@@ -526,29 +532,27 @@ class LocalExecutor:
         if not self.futures:
             return []
         done, _ = wait(list(self.futures), timeout=timeout, return_when=FIRST_COMPLETED)
-        out, broken = [], False
+        out, lost = [], []
         for fut in done:
             task = self.futures.pop(fut)
             try:
                 out.append((task, fut.result()))
             except BrokenProcessPool:
-                broken = True
-                if self.attempts[task.key] < self.max_attempts:
-                    self._retry.append(task)
-                else:
-                    out.append((task, failed_outcome(task, f"its worker process died {self.max_attempts} times")))
+                lost.append(task)
             except Exception as exc:        # run_task does not raise for a run; this is a bug or a crash
                 out.append((task, failed_outcome(task, f"{type(exc).__name__}: {exc}")))
-        if broken:       # every future of a broken pool is lost: make a new pool, resubmit
-            lost, self._retry = self._retry, []
-            for fut, task in list(self.futures.items()):
-                lost.append(task)
-                self.futures.pop(fut)
-                self.attempts[task.key] -= 1          # it never ran (or shares the crash's blame once)
+        if lost:         # a pool process died: every future of the pool is lost; new pool, resubmit
+            lost += list(self.futures.values())
+            self.notes.append(f"a pool process died; {len(lost)} runs in flight are resubmitted to a new pool")
+            self.futures.clear()
             self.pool.shutdown(wait=False, cancel_futures=True)
             self.pool = self._new_pool()
             for task in lost:
-                self.submit(task)
+                started = len(list(self.work_root.glob(f"{task.name}.*")))    # one folder per attempt
+                if started >= self.max_attempts:
+                    out.append((task, failed_outcome(task, f"its process died in {started} attempts")))
+                else:
+                    self.submit(task)
         return out
 
     def close(self, cancel: bool = False) -> None:
@@ -880,6 +884,9 @@ def _sweep(exp, specs, out, runs_dir, jobs, runner_name, custom, cluster, ship, 
         prog.show(force=True)
         while executor.pending():
             finished = executor.poll(1.0)
+            for note in getattr(executor, "notes", []):
+                prog.note(f"sweep {exp.info.name}: {note}")
+            getattr(executor, "notes", []).clear()
             for task, outcome in finished:
                 spec = by_key[task.key]
                 if outcome.status == "interrupted":

@@ -1,0 +1,135 @@
+"""auvfleet compare: paired differences by seed, intervals, Wilson rates, baseline pairing, errors."""
+from __future__ import annotations
+
+import csv
+import math
+
+import numpy as np
+import pytest
+
+from world.analysis.compare import (
+    bootstrap_interval,
+    compare,
+    paired,
+    seeds_needed,
+    t_interval,
+    table,
+    wilson,
+)
+from world.runtime.cli import main
+
+
+def write_results(d, rows):
+    cols = ["loss_prob", "delay_s", "seed", "status", "error", "run", "key", "stop_reason", "success",
+            "formation_error_final", "min_separation_m"]
+    d.mkdir(parents=True, exist_ok=True)
+    with open(d / "results.csv", "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=cols)
+        w.writeheader()
+        for r in rows:
+            w.writerow({c: r.get(c, "") for c in cols})
+    return d
+
+
+def synthetic(tmp_path, n=20):
+    """Cell (0.5, 0) = baseline + 0.1 + per-seed noise shared by the baseline (so the paired
+    difference is exactly 0.1 + small noise); success 1 -> 0 on the first 6 seeds."""
+    g = np.random.default_rng(7)
+    base_fe = g.uniform(0.05, 0.3, n)
+    rows = []
+    for loss in (0.0, 0.5):
+        for delay in (0.0, 2.0):
+            for i, seed in enumerate(range(1, n + 1)):
+                fe = base_fe[i] + (0.1 if loss else 0.0) + (0.01 * ((i % 3) - 1) if loss else 0.0) + 0.2 * delay
+                ok = int(not (loss and i < 6))
+                rows.append(dict(loss_prob=loss, delay_s=delay, seed=seed, status="completed", success=ok,
+                                 formation_error_final=fe, min_separation_m=28 - delay + 0.1 * i))
+    rows.reverse()                                           # order must not matter
+    rows.append(dict(loss_prob=0.5, delay_s=2.0, seed=99, status="completed", success=1, formation_error_final=9))
+    return write_results(tmp_path / "sw", rows)
+
+
+@pytest.mark.unit
+def test_wilson_matches_scipy():
+    from scipy.stats import binomtest
+    for k, n in ((16, 20), (0, 20), (20, 20), (3, 5)):
+        ci = binomtest(k, n).proportion_ci(confidence_level=0.95, method="wilson")
+        assert wilson(k, n) == pytest.approx((ci.low, ci.high), abs=1e-12)
+
+
+@pytest.mark.unit
+def test_t_and_bootstrap_intervals():
+    d = np.array([1.0, 2.0, 3.0, 4.0])
+    lo, hi = t_interval(d)
+    assert (lo + hi) / 2 == pytest.approx(2.5) and hi - 2.5 == pytest.approx(3.182446305284263 * d.std(ddof=1) / 2)
+    g1, g2 = np.random.default_rng(1), np.random.default_rng(1)
+    x = np.random.default_rng(3).lognormal(0, 1, 20)
+    a, b = bootstrap_interval(x, g1), bootstrap_interval(x, g2)
+    assert a == b and a[0] < x.mean() < a[1]                 # seeded: repeats exactly
+    assert bootstrap_interval(np.full(5, 0.3), g1) == (0.3, 0.3)
+    assert all(math.isnan(v) for v in bootstrap_interval(np.array([1.0]), g1))
+    assert seeds_needed(0.1, 0.1) == 8 and seeds_needed(0.0, 1.0) == math.inf
+
+
+@pytest.mark.unit
+def test_paired_success_has_wilson_rate_and_mcnemar():
+    base = {s: 1.0 for s in range(1, 21)}
+    cell = {s: (0.0 if s <= 6 else 1.0) for s in range(1, 21)}
+    p = paired("success", base, cell, np.random.default_rng(0))
+    assert p.method == "binary" and p.n == 20 and p.diff == pytest.approx(-0.3)
+    assert p.rate[:2] == (14, 20) and p.rate[2:] == pytest.approx(wilson(14, 20))
+    assert p.lo < -0.3 < p.hi <= 0.0
+    assert p.mcnemar_p == pytest.approx(2 * 0.5 ** 6)        # 6 discordant pairs, all one way
+
+
+@pytest.mark.unit
+def test_compare_pairs_by_seed_against_the_baseline_cell(tmp_path):
+    d = synthetic(tmp_path)
+    axes, rows = compare(d, ["loss_prob=0"])
+    assert axes == ["loss_prob", "delay_s"]
+    r = next(r for r in rows if r["loss_prob"] == 0.5 and r["delay_s"] == 0.0 and r["metric"] == "formation_error_final")
+    assert r["pairs"] == 20 and r["method"] == "bootstrap"
+    assert r["diff"] == pytest.approx(0.1 + 0.01 * np.mean([(i % 3) - 1 for i in range(20)]))
+    assert r["diff_lo"] < r["diff"] < r["diff_hi"] and r["diff_hi"] - r["diff_lo"] < 0.02   # pairing removes the spread
+    # the baseline of (0.5, 2) is (0, 2): same delay kept; the seed-99 run has no pair
+    r2 = next(r for r in rows if r["loss_prob"] == 0.5 and r["delay_s"] == 2.0 and r["metric"] == "formation_error_final")
+    assert r2["pairs"] == 20 and r2["diff"] == pytest.approx(r["diff"])
+    s = next(r for r in rows if r["loss_prob"] == 0.5 and r["delay_s"] == 0.0 and r["metric"] == "success")
+    assert s["successes"] == 14 and s["diff"] == pytest.approx(-0.3)
+    assert next(r for r in rows if r["loss_prob"] == 0.0 and r["metric"] == "success")["is_baseline"] == 1
+    # both keys: every cell against the perfect channel
+    _, rows2 = compare(d, ["loss_prob=0", "delay_s=0"], metrics=["formation_error_final", "min_separation_m"])
+    r3 = next(r for r in rows2 if r["loss_prob"] == 0.0 and r["delay_s"] == 2.0 and r["metric"] == "formation_error_final")
+    assert r3["diff"] == pytest.approx(0.4)
+    sep = next(r for r in rows2 if r["loss_prob"] == 0.0 and r["delay_s"] == 2.0 and r["metric"] == "min_separation_m")
+    assert sep["method"] == "t" and sep["diff"] == pytest.approx(-2.0) and sep["diff_lo"] == pytest.approx(-2.0)
+    text = table(axes, rows, markdown=True)
+    assert text.count("\n") == 1 + 4 and "14/20 [" in text and "baseline" in text
+    assert compare(d, ["loss_prob=0"])[1] == rows                                    # seeded: repeats
+
+
+@pytest.mark.unit
+@pytest.mark.parametrize("args, msg", [
+    (["--baseline", "loss=0"], "KEY one of the swept parameters"),
+    (["--baseline", "loss_prob=0.7"], "takes the values [0.0, 0.5]"),
+    (["--baseline", "loss_prob"], "expected KEY=VALUE"),
+    (["--baseline", "loss_prob=0", "--metric", "nope"], "unknown metric"),
+])
+def test_bad_compare_input_is_one_line_exit_2(tmp_path, capsys, args, msg):
+    d = synthetic(tmp_path)
+    assert main(["compare", str(d), *args]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and msg in err and err.startswith("error: ")
+    assert main(["compare", str(tmp_path / "nothing"), "--baseline", "a=1"]) == 2
+
+
+@pytest.mark.unit
+def test_compare_cli_prints_and_writes_csv(tmp_path, capsys):
+    d = synthetic(tmp_path)
+    assert main(["compare", str(d), "--baseline", "loss_prob=0", "--baseline", "delay_s=0"]) == 0
+    out = capsys.readouterr().out
+    assert "paired by seed" in out and "Δ final formation error (f) [95 %]" in out
+    with open(d / "compare-loss_prob0_delay_s0.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    # default metrics present in this results.csv: success and formation error (others are missing)
+    assert {r["metric"] for r in rows} == {"success", "formation_error_final"} and len(rows) == 8

@@ -1,0 +1,307 @@
+"""``auvfleet compare SWEEP_DIR --baseline KEY=VALUE``: paired differences of a sweep's cells.
+
+Runs of a sweep with the same seed share every random stream outside the channel (common random
+numbers, see :mod:`config.seeding`), so a cell is compared with its baseline cell **paired by seed**:
+for each seed completed in both, d = metric(cell) - metric(baseline), and we report the mean of d with
+a 95 % interval. The baseline of a cell is the same cell with each ``KEY`` set to ``VALUE`` (the
+other swept parameters kept), so ``--baseline loss_prob=0 --baseline delay_s=0`` compares every
+cell with the perfect channel.
+
+Intervals (all 95 %, two-sided):
+
+* ``t``: Student-t interval of the mean paired difference (metrics that are roughly symmetric);
+* ``bootstrap``: BCa bootstrap of the mean paired difference (scipy.stats.bootstrap, 9999
+  resamples of the seeds, seeded from ``config.seeding.rng(0, "compare", ...)`` so a report repeats)
+  for metrics that are bounded or skewed (ratios, errors, ages);
+* success (0/1): each cell's success rate with its Wilson score interval, the paired difference of
+  rates with a bootstrap interval, and the exact McNemar p-value from the discordant pairs.
+
+``n80`` is the number of seeds a paired comparison needs to detect the observed mean difference with
+80 % power at the 5 % level (normal approximation, n = ((z_0.975 + z_0.8) sd_d / mean_d)^2).
+"""
+from __future__ import annotations
+
+import csv
+import math
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from config.seeding import rng
+
+Z975 = 1.959963984540054
+Z80 = 0.8416212335729143
+N_RESAMPLES = 9999
+
+# (metric, label, interval method)
+METRICS = (
+    ("success", "success", "binary"),
+    ("formation_error_final", "final formation error (f)", "bootstrap"),
+    ("delivered_ratio", "delivered / sent", "bootstrap"),
+    ("peer_error_mean_m", "peer belief error (m)", "bootstrap"),
+    ("aoi_mean_s", "age of information (s)", "bootstrap"),
+    ("arrival_time_max_s", "last arrival (s)", "bootstrap"),
+)
+BOUNDED_OR_SKEWED = {"success", "success_sim1", "success_sim2", "all_arrived", "delivered_ratio",
+                     "formation_error_final", "formation_error_mean", "peer_error_mean_m",
+                     "peer_error_p95_m", "peer_error_max_m", "aoi_mean_s", "aoi_max_s",
+                     "peer_in_2sigma_frac", "pos_in_2sigma_frac", "latency_mean_s", "latency_p95_s",
+                     "arrival_time_max_s", "arrival_time_mean_s"}   # every other metric: t interval
+BINARY = {"success", "success_sim1", "success_sim2", "all_arrived"}
+
+
+class CompareError(ValueError):
+    """Bad input to compare (one line)."""
+
+
+@dataclass
+class Paired:
+    metric: str
+    method: str
+    n: int                 # pairs
+    base_mean: float
+    cell_mean: float
+    diff: float
+    lo: float
+    hi: float
+    n80: float             # seeds needed for 80 % power (inf if no difference)
+    rate: tuple[int, int, float, float] | None = None     # success: (k, n, wilson lo, wilson hi)
+    mcnemar_p: float | None = None
+
+
+def wilson(k: int, n: int) -> tuple[float, float]:
+    """95 % Wilson score interval of k successes in n."""
+    if n == 0:
+        return math.nan, math.nan
+    p = k / n
+    den = 1 + Z975 ** 2 / n
+    c = (p + Z975 ** 2 / (2 * n)) / den
+    h = Z975 * math.sqrt(p * (1 - p) / n + Z975 ** 2 / (4 * n * n)) / den
+    return max(0.0, c - h), min(1.0, c + h)
+
+
+def t_interval(d: np.ndarray) -> tuple[float, float]:
+    from scipy.stats import t as student_t
+    n = len(d)
+    m = float(d.mean())
+    if n < 2:
+        return math.nan, math.nan
+    h = float(student_t.ppf(0.975, n - 1) * d.std(ddof=1) / math.sqrt(n))
+    return m - h, m + h
+
+
+def bootstrap_interval(d: np.ndarray, gen: np.random.Generator) -> tuple[float, float]:
+    """BCa bootstrap interval of the mean of ``d`` (percentile if BCa is undefined)."""
+    import warnings
+
+    from scipy.stats import bootstrap
+    if len(d) < 2:
+        return math.nan, math.nan
+    if np.all(d == d[0]):
+        return float(d[0]), float(d[0])
+    for method in ("BCa", "percentile"):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            res = bootstrap((d,), np.mean, confidence_level=0.95, n_resamples=N_RESAMPLES, method=method,
+                            rng=gen)
+        lo, hi = float(res.confidence_interval.low), float(res.confidence_interval.high)
+        if math.isfinite(lo) and math.isfinite(hi):
+            return lo, hi
+    return math.nan, math.nan
+
+
+def seeds_needed(diff: float, sd: float) -> float:
+    """Seeds for a paired comparison to detect ``diff`` with 80 % power at the 5 % level."""
+    if not math.isfinite(diff) or not math.isfinite(sd) or diff == 0:
+        return math.inf
+    return math.ceil(((Z975 + Z80) * sd / abs(diff)) ** 2)
+
+
+def method_of(metric: str) -> str:
+    if metric in BINARY:
+        return "binary"
+    return "bootstrap" if metric in BOUNDED_OR_SKEWED else "t"
+
+
+def paired(metric: str, base: dict[int, float], cell: dict[int, float], gen: np.random.Generator,
+           method: str | None = None) -> Paired:
+    method = method or method_of(metric)
+    seeds = sorted(set(base) & set(cell))
+    b = np.array([base[s] for s in seeds], float)
+    c = np.array([cell[s] for s in seeds], float)
+    d = c - b
+    n = len(d)
+    if n == 0:
+        return Paired(metric, method, 0, math.nan, math.nan, math.nan, math.nan, math.nan, math.inf)
+    lo, hi = t_interval(d) if method == "t" else bootstrap_interval(d, gen)
+    sd = float(d.std(ddof=1)) if n > 1 else math.nan
+    out = Paired(metric, method, n, float(b.mean()), float(c.mean()), float(d.mean()), lo, hi,
+                 seeds_needed(float(d.mean()), sd))
+    if method == "binary":
+        k = int(round(c.sum()))
+        out.rate = (k, n, *wilson(k, n))
+        from scipy.stats import binomtest
+        up, down = int(np.sum(d > 0)), int(np.sum(d < 0))        # discordant pairs
+        out.mcnemar_p = float(binomtest(up, up + down, 0.5).pvalue) if up + down else 1.0
+    return out
+
+
+# --------------------------------------------------------------------------------------------------
+# reading a sweep
+# --------------------------------------------------------------------------------------------------
+
+def read_results(sweep_dir: Path) -> tuple[list[str], list[dict]]:
+    path = Path(sweep_dir) / "results.csv"
+    try:
+        with open(path, newline="") as fh:
+            rows = list(csv.DictReader(fh))
+            cols = list(rows[0]) if rows else []
+    except OSError as exc:
+        raise CompareError(f"{path}: cannot read ({exc.strerror or exc}); is {sweep_dir} a sweep folder?") from None
+    if not rows or "seed" not in cols:
+        raise CompareError(f"{path}: no runs (or not a sweep's results.csv)")
+    return cols[:cols.index("seed")], rows
+
+
+def _num(v: str) -> float | None:
+    try:
+        x = float(v)
+    except (TypeError, ValueError):
+        return None
+    return x if math.isfinite(x) else None
+
+
+def parse_baseline(specs: list[str], axes: list[str], values: dict[str, list[float]]) -> dict[str, float]:
+    out: dict[str, float] = {}
+    for spec in specs:
+        key, sep, val = spec.partition("=")
+        key = key.strip()
+        if not sep or key not in axes:
+            raise CompareError(f"--baseline {spec!r}: expected KEY=VALUE with KEY one of the swept "
+                               f"parameters {axes}")
+        x = _num(val)
+        if x is None or x not in values[key]:
+            raise CompareError(f"--baseline {spec!r}: {key} takes the values {values[key]} in this sweep")
+        out[key] = x
+    return out
+
+
+def compare(sweep_dir: Path, baseline: list[str], metrics: list[str] | None = None) -> tuple[list[str], list[dict]]:
+    """Per cell and metric, the paired comparison with its baseline cell. Returns (axes, rows)."""
+    axes, rows = read_results(sweep_dir)
+    values = {a: sorted({v for r in rows if (v := _num(r[a])) is not None}) for a in axes}
+    base = parse_baseline(baseline, axes, values)
+    names = metrics or [m for m, _, _ in METRICS if m in rows[0]]     # the default ones it has
+    unknown = [m for m in names if m not in rows[0]]
+    if unknown:
+        raise CompareError(f"unknown metric(s) {unknown}; results.csv has {list(rows[0])[len(axes) + 6:]}")
+    data: dict[tuple, dict[str, dict[int, float]]] = {}
+    for r in rows:
+        cell = tuple(_num(r[a]) for a in axes)
+        slot = data.setdefault(cell, {m: {} for m in names})
+        if r.get("status") != "completed":
+            continue
+        for m in names:
+            v = _num(r[m])
+            if v is not None:
+                slot[m][int(r["seed"])] = v
+    out = []
+    for cell in sorted(data):
+        bcell = tuple(base.get(a, v) for a, v in zip(axes, cell))
+        if bcell not in data:
+            continue
+        for m in names:
+            gen = rng(0, "compare", m, *[float(x) for x in cell])
+            p = paired(m, data[bcell][m], data[cell][m], gen)
+            row = dict(zip(axes, cell))
+            row.update(metric=m, method=p.method, pairs=p.n, baseline_mean=p.base_mean, cell_mean=p.cell_mean,
+                       diff=p.diff, diff_lo=p.lo, diff_hi=p.hi, n80=p.n80, is_baseline=int(bcell == cell))
+            if p.rate is not None:
+                row.update(successes=p.rate[0], rate=p.rate[0] / p.rate[1] if p.rate[1] else math.nan,
+                           rate_lo=p.rate[2], rate_hi=p.rate[3], mcnemar_p=p.mcnemar_p)
+            out.append(row)
+    if not out:
+        raise CompareError("no cell has its baseline cell in this sweep")
+    return axes, out
+
+
+# --------------------------------------------------------------------------------------------------
+# printing
+# --------------------------------------------------------------------------------------------------
+
+def _f(x: float, nd: int = 2) -> str:
+    if x is None or not math.isfinite(x):
+        return "-"
+    return f"{x:+.{nd}f}" if nd >= 0 else f"{x:.0f}"
+
+
+def _digits(metric: str) -> int:
+    return {"arrival_time_max_s": 1, "aoi_mean_s": 1}.get(metric, 2)
+
+
+def table(axes: list[str], rows: list[dict], markdown: bool = False) -> str:
+    """One line per cell: success rate (Wilson) and, per metric, the mean paired difference [95 %]."""
+    metrics = list(dict.fromkeys(r["metric"] for r in rows))
+    metrics = ["success", *[m for m in metrics if m != "success"]] if "success" in metrics else metrics
+    label = {m: lab for m, lab, _ in METRICS}
+    cells: dict[tuple, dict[str, dict]] = {}
+    for r in rows:
+        cells.setdefault(tuple(r[a] for a in axes), {})[r["metric"]] = r
+    head = [*axes, "pairs"]
+    if "success" in metrics:
+        head += ["success (95 % Wilson)", "Δ success [95 %]", "McNemar p"]
+    head += [f"Δ {label.get(m, m)} [95 %]" for m in metrics if m != "success"]
+    lines = []
+    for cell, by in cells.items():
+        any_row = next(iter(by.values()))
+        line = [f"{v:g}" for v in cell] + [str(any_row["pairs"])]
+        if "success" in by:
+            s = by["success"]
+            line.append(f"{s['successes']}/{s['pairs']} [{s['rate_lo']:.2f}, {s['rate_hi']:.2f}]"
+                        if s["pairs"] else "-")
+            line.append("baseline" if s["is_baseline"] else
+                        f"{_f(s['diff'])} [{_f(s['diff_lo'])}, {_f(s['diff_hi'])}]")
+            line.append("" if s["is_baseline"] else f"{s['mcnemar_p']:.3f}")
+        for m in metrics:
+            if m == "success":
+                continue
+            r = by[m]
+            nd = _digits(m)
+            if r["is_baseline"]:
+                line.append(f"{r['cell_mean']:.{nd}f} (baseline mean)" if math.isfinite(r["cell_mean"]) else "-")
+            else:
+                line.append(f"{_f(r['diff'], nd)} [{_f(r['diff_lo'], nd)}, {_f(r['diff_hi'], nd)}]")
+        lines.append(line)
+    if markdown:
+        out = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+        out += ["| " + " | ".join(line) + " |" for line in lines]
+        return "\n".join(out)
+    widths = [max(len(h), *(len(line[i]) for line in lines)) for i, h in enumerate(head)]
+    fmt = "  ".join(f"{{:<{w}}}" for w in widths)
+    return "\n".join([fmt.format(*head), fmt.format(*("-" * w for w in widths))] + [fmt.format(*l) for l in lines])
+
+
+def write_rows(path: Path, axes: list[str], rows: list[dict]) -> Path:
+    cols = [*axes, "metric", "method", "pairs", "is_baseline", "baseline_mean", "cell_mean", "diff", "diff_lo",
+            "diff_hi", "n80", "successes", "rate", "rate_lo", "rate_hi", "mcnemar_p"]
+    with open(path, "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=cols)
+        w.writeheader()
+        for r in rows:
+            w.writerow({c: ("" if isinstance(r.get(c), float) and not math.isfinite(r[c]) else r.get(c, ""))
+                        for c in cols})
+    return path
+
+
+def run_compare(sweep_dir: Path, baseline: list[str], *, metrics: list[str] | None = None,
+                out: Path | None = None, markdown: bool = False, stream=None) -> int:
+    stream = stream or sys.stdout
+    axes, rows = compare(Path(sweep_dir), baseline, metrics)
+    tag = "_".join(b.replace("=", "") for b in baseline)
+    path = write_rows(Path(out) if out else Path(sweep_dir) / f"compare-{tag}.csv", axes, rows)
+    print(f"paired by seed against {', '.join(baseline)} (mean difference cell - baseline, 95 % intervals; "
+          f"{', '.join(sorted({r['method'] for r in rows}))}); rows in {path}", file=stream)
+    print(table(axes, rows, markdown), file=stream)
+    return 0
