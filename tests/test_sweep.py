@@ -496,3 +496,31 @@ def test_jobs_sweep_survives_a_killed_pool_process(tmp_path):
     assert not th.is_alive() and result["code"] == 0
     assert "a pool process died" in log.getvalue()
     assert (out / "results.csv").read_bytes() == (ref / "results.csv").read_bytes()
+
+
+@pytest.mark.unit
+@pytest.mark.parametrize("argv, msg", [
+    (["--cluster", "local:0"], "worker count"),
+    (["--cluster", "bogus"], "local:N or tcp://HOST:PORT"),
+    (["--jobs", "0"], "jobs: must be an integer >= 1"),
+    (["--seeds", "0"], "seeds: must be an integer >= 1"),
+])
+def test_bad_sweep_arguments_are_one_line_exit_2(tmp_path, capsys, argv, msg):
+    from world.runtime.cli import main
+    assert main(["sweep", str(EXPERIMENTS / "smoke.toml"), "--out", str(tmp_path / "o"), *argv]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and msg in err, err
+    assert not (tmp_path / "o" / "runs").exists() or not any((tmp_path / "o" / "runs").iterdir())
+
+
+@pytest.mark.unit
+def test_a_second_sweep_on_the_same_folder_is_refused(tmp_path):
+    from world.runtime.sweep import SweepBusy, _lock
+    (tmp_path / "o").mkdir()
+    held = _lock(tmp_path / "o")
+    try:
+        with pytest.raises(SweepBusy):
+            run_sweep(write_exp(tmp_path, BASE), out=tmp_path / "o", runner=FakeRunner(), stream=io.StringIO())
+    finally:
+        held.close()
+    assert run_sweep(write_exp(tmp_path, BASE), out=tmp_path / "o", runner=FakeRunner(), stream=io.StringIO()) == 0
