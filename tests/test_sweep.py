@@ -209,7 +209,9 @@ def test_sweep_runs_resumes_and_aggregates(tmp_path):
 @pytest.mark.unit
 def test_results_do_not_depend_on_the_executor(tmp_path):
     exp = write_exp(tmp_path, BASE)
-    assert run_sweep(exp, out=tmp_path / "a", jobs=1, runner=FakeRunner(), stream=io.StringIO()) == 0
+    one = FakeRunner()
+    assert run_sweep(exp, out=tmp_path / "a", jobs=1, runner=one, stream=io.StringIO()) == 0
+    assert [c[3] for c in one.calls] == [1] * 6 + [2] * 6          # seed by seed: balanced if stopped early
     assert run_sweep(exp, out=tmp_path / "b", jobs=3, runner=FakeRunner(), stream=io.StringIO()) == 0
     assert (tmp_path / "a" / "results.csv").read_bytes() == (tmp_path / "b" / "results.csv").read_bytes()
 

@@ -375,8 +375,8 @@ def run_task(task: RunTask, work_root: str | Path, runner: Runner | None = None,
     except Exception as exc:
         record = {"status": "failed", "error": f"{type(exc).__name__}: {exc}"}
     status = str(record.get("status", "failed"))
-    error = record.get("error")
-    if "SweepStopped" in str(error or ""):
+    error = record.get("error") or (record.get("reason") if status != "completed" else None)
+    if "SweepStopped" in str(error or "") or status.startswith("interrupted"):
         status = "interrupted"
     elif status != "completed" and not error:
         codes = record.get("exit_codes") or {}
@@ -557,7 +557,12 @@ class LocalExecutor:
 
     def close(self, cancel: bool = False) -> None:
         if cancel:
-            self.stop.set()
+            self.stop.set()                      # threads: the fleets stop at their next event
+            if self.use_processes:               # pool processes cannot see the event: end them
+                for proc in list(getattr(self.pool, "_processes", {}).values()):
+                    proc.terminate()
+                self.pool.shutdown(wait=False, cancel_futures=True)
+                return
         self.pool.shutdown(wait=True, cancel_futures=cancel)
 
 
@@ -862,6 +867,10 @@ def _sweep(exp, specs, out, runs_dir, jobs, runner_name, custom, cluster, ship, 
             results.append(r)
         else:
             todo.append(spec)
+    # seed by seed (every cell's seed 1, then every cell's seed 2, ...): a sweep stopped early has
+    # balanced cells, and the pairs of a paired comparison come first
+    seed_rank = {seed: i for i, seed in enumerate(exp.info.seeds)}
+    todo.sort(key=lambda s: seed_rank[s.seed])             # stable: cells keep the grid order
     by_key = {s.key: s for s in todo}
     if cluster is None:
         executor: Any = LocalExecutor(jobs, runner_name, (runs_dir / TMP).resolve(), custom)
