@@ -129,6 +129,8 @@ def test_compare_cli_prints_and_writes_csv(tmp_path, capsys):
     assert main(["compare", str(d), "--baseline", "loss_prob=0", "--baseline", "delay_s=0"]) == 0
     out = capsys.readouterr().out
     assert "paired by seed" in out and "Δ final formation error (f) [95 %]" in out
+    png = d / "figures" / "compare-loss_prob0_delay_s0.png"
+    assert png.read_bytes()[:4] == b"\x89PNG" and png.stat().st_size > 10_000
     with open(d / "compare-loss_prob0_delay_s0.csv", newline="") as fh:
         rows = list(csv.DictReader(fh))
     # default metrics present in this results.csv: success and formation error (others are missing)

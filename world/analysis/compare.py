@@ -67,6 +67,7 @@ class Paired:
     lo: float
     hi: float
     n80: float             # seeds needed for 80 % power (inf if no difference)
+    sd: float = math.nan   # standard deviation of the paired differences over seeds
     rate: tuple[int, int, float, float] | None = None     # success: (k, n, wilson lo, wilson hi)
     mcnemar_p: float | None = None
 
@@ -138,7 +139,7 @@ def paired(metric: str, base: dict[int, float], cell: dict[int, float], gen: np.
     lo, hi = t_interval(d) if method == "t" else bootstrap_interval(d, gen)
     sd = float(d.std(ddof=1)) if n > 1 else math.nan
     out = Paired(metric, method, n, float(b.mean()), float(c.mean()), float(d.mean()), lo, hi,
-                 seeds_needed(float(d.mean()), sd))
+                 seeds_needed(float(d.mean()), sd), sd)
     if method == "binary":
         k = int(round(c.sum()))
         out.rate = (k, n, *wilson(k, n))
@@ -217,7 +218,7 @@ def compare(sweep_dir: Path, baseline: list[str], metrics: list[str] | None = No
             p = paired(m, data[bcell][m], data[cell][m], gen)
             row = dict(zip(axes, cell))
             row.update(metric=m, method=p.method, pairs=p.n, baseline_mean=p.base_mean, cell_mean=p.cell_mean,
-                       diff=p.diff, diff_lo=p.lo, diff_hi=p.hi, n80=p.n80, is_baseline=int(bcell == cell))
+                       diff=p.diff, diff_lo=p.lo, diff_hi=p.hi, diff_sd=p.sd, n80=p.n80, is_baseline=int(bcell == cell))
             if p.rate is not None:
                 row.update(successes=p.rate[0], rate=p.rate[0] / p.rate[1] if p.rate[1] else math.nan,
                            rate_lo=p.rate[2], rate_hi=p.rate[3], mcnemar_p=p.mcnemar_p)
@@ -285,7 +286,7 @@ def table(axes: list[str], rows: list[dict], markdown: bool = False) -> str:
 
 def write_rows(path: Path, axes: list[str], rows: list[dict]) -> Path:
     cols = [*axes, "metric", "method", "pairs", "is_baseline", "baseline_mean", "cell_mean", "diff", "diff_lo",
-            "diff_hi", "n80", "successes", "rate", "rate_lo", "rate_hi", "mcnemar_p"]
+            "diff_hi", "diff_sd", "n80", "successes", "rate", "rate_lo", "rate_hi", "mcnemar_p"]
     with open(path, "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=cols)
         w.writeheader()
@@ -295,13 +296,44 @@ def write_rows(path: Path, axes: list[str], rows: list[dict]) -> Path:
     return path
 
 
+def plot(axes: list[str], rows: list[dict], path: Path, title: str = "") -> Path:
+    """One panel per metric: each non-baseline cell's mean paired difference with its 95 % interval."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    label = {m: lab for m, lab, _ in METRICS}
+    metrics = list(dict.fromkeys(r["metric"] for r in rows))
+    ncol = min(3, len(metrics))
+    nrow = math.ceil(len(metrics) / ncol)
+    fig, axs = plt.subplots(nrow, ncol, figsize=(5.2 * ncol, 3.4 * nrow), squeeze=False, layout="constrained")
+    for ax, m in zip(axs.ravel(), metrics):
+        sel = [r for r in rows if r["metric"] == m and not r["is_baseline"]]
+        x = np.arange(len(sel))
+        d = np.array([r["diff"] for r in sel], float)
+        lo = np.array([r["diff_lo"] for r in sel], float)
+        hi = np.array([r["diff_hi"] for r in sel], float)
+        ax.errorbar(x, d, yerr=[np.nan_to_num(d - lo), np.nan_to_num(hi - d)], fmt="o", ms=4, capsize=3)
+        ax.axhline(0.0, color="0.5", lw=0.8)
+        ax.set_xticks(x, ["/".join(f"{r[a]:g}" for a in axes) for r in sel], rotation=60, fontsize=7)
+        ax.set_title(f"Δ {label.get(m, m)}", fontsize=9)
+        ax.grid(True, alpha=0.3)
+    for ax in axs.ravel()[len(metrics):]:
+        ax.set_visible(False)
+    fig.suptitle(f"{title} paired differences vs baseline (95 %); cells {'/'.join(axes)}", fontsize=10)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
+
+
 def run_compare(sweep_dir: Path, baseline: list[str], *, metrics: list[str] | None = None,
                 out: Path | None = None, markdown: bool = False, stream=None) -> int:
     stream = stream or sys.stdout
     axes, rows = compare(Path(sweep_dir), baseline, metrics)
     tag = "_".join(b.replace("=", "") for b in baseline)
     path = write_rows(Path(out) if out else Path(sweep_dir) / f"compare-{tag}.csv", axes, rows)
+    fig = plot(axes, rows, Path(sweep_dir) / "figures" / f"compare-{tag}.png", Path(sweep_dir).name)
     print(f"paired by seed against {', '.join(baseline)} (mean difference cell - baseline, 95 % intervals; "
-          f"{', '.join(sorted({r['method'] for r in rows}))}); rows in {path}", file=stream)
+          f"{', '.join(sorted({r['method'] for r in rows}))}); rows in {path}, figure {fig}", file=stream)
     print(table(axes, rows, markdown), file=stream)
     return 0
