@@ -526,3 +526,25 @@ def test_a_second_sweep_on_the_same_folder_is_refused(tmp_path):
     finally:
         held.close()
     assert run_sweep(write_exp(tmp_path, BASE), out=tmp_path / "o", runner=FakeRunner(), stream=io.StringIO()) == 0
+
+
+@pytest.mark.unit
+def test_jobs_work_without_dask_and_cluster_says_what_is_missing(tmp_path, monkeypatch, capsys):
+    import sys
+
+    from world.runtime.cli import main
+    monkeypatch.setitem(sys.modules, "distributed", None)          # import distributed -> ImportError
+    assert run_sweep(write_exp(tmp_path, BASE), out=tmp_path / "a", jobs=2, runner=FakeRunner(),
+                     stream=io.StringIO()) == 0
+    assert main(["sweep", str(EXPERIMENTS / "smoke.toml"), "--out", str(tmp_path / "b"), "--cluster", "local:2"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err == "error: --cluster needs Dask distributed: pip install -e '.[cluster]'"
+
+
+@pytest.mark.unit
+@pytest.mark.skipif(not _dask_available(), reason="needs the [cluster] extra (dask distributed)")
+def test_unreachable_scheduler_is_a_one_line_error(tmp_path):
+    from world.runtime.cluster import ClusterUnavailable, DaskExecutor
+    with pytest.raises(ClusterUnavailable) as ei:
+        DaskExecutor("tcp://127.0.0.1:9", tmp_path, connect_timeout_s=1.0)
+    assert "cannot reach the Dask scheduler at tcp://127.0.0.1:9" in str(ei.value) and "\n" not in str(ei.value)

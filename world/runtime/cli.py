@@ -103,18 +103,17 @@ def cmd_report(args) -> int:
 
 
 def cmd_sweep(args) -> int:
+    from world.runtime.cluster import ClusterUnavailable, parse_cluster
     from world.runtime.sweep import SweepBusy, run_sweep
-    if args.cluster is not None:
-        from world.runtime.cluster import parse_cluster
-        try:
-            parse_cluster(args.cluster)
-        except ValueError as exc:
-            print(f"error: {exc}", file=sys.stderr)
-            return 2
     try:
+        if args.cluster is not None:
+            parse_cluster(args.cluster)
         return run_sweep(Path(args.experiment), out=Path(args.out) if args.out else None, jobs=args.jobs,
                          runner=args.runner, cluster=args.cluster, ship=args.ship, seeds=args.seeds)
-    except SweepBusy as exc:
+    except (SweepBusy, ClusterUnavailable) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except ValueError as exc:          # parse_cluster
         print(f"error: {exc}", file=sys.stderr)
         return 2
 

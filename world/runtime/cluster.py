@@ -35,6 +35,10 @@ from world.runtime.sweep import Outcome, RunTask, failed_outcome, pack_folder, r
 TOKEN_FILE = ".sweep-token"
 
 
+class ClusterUnavailable(ValueError):
+    """Dask is not installed, or the scheduler cannot be reached (one line)."""
+
+
 def parse_cluster(spec: str) -> tuple[str, Any]:
     """``"local:N"`` -> ("local", N); ``"tcp://HOST:PORT"`` (or tls://) -> ("address", spec)."""
     if not isinstance(spec, str):
@@ -53,7 +57,7 @@ def _import_distributed():
     try:
         import distributed
     except ImportError:
-        raise ValueError("--cluster needs Dask distributed: pip install -e '.[cluster]'") from None
+        raise ClusterUnavailable("--cluster needs Dask distributed: pip install -e '.[cluster]'") from None
     return distributed
 
 
@@ -87,7 +91,7 @@ def worker_task(task: RunTask, sweep_dir: str, token: str, ship: bool) -> Outcom
 class DaskExecutor:
     """The executor interface of :func:`world.runtime.sweep.run_sweep` over a Dask cluster."""
 
-    def __init__(self, cluster: Any, sweep_dir: Path, ship: bool = False) -> None:
+    def __init__(self, cluster: Any, sweep_dir: Path, ship: bool = False, connect_timeout_s: float = 30.0) -> None:
         distributed = _import_distributed()
         self._distributed = distributed
         self.sweep_dir = Path(sweep_dir).resolve()
@@ -106,7 +110,11 @@ class DaskExecutor:
                     dashboard_address="127.0.0.1:0", silence_logs=40)
                 self.client = distributed.Client(self.local_cluster)
             else:
-                self.client = distributed.Client(arg, timeout="30s")
+                try:
+                    self.client = distributed.Client(arg, timeout=f"{connect_timeout_s}s")
+                except (OSError, TimeoutError) as exc:
+                    raise ClusterUnavailable(f"cannot reach the Dask scheduler at {arg}: "
+                                             f"{type(exc).__name__}: {exc}".splitlines()[0]) from None
             self.own_client = True
         self.token = secrets.token_hex(16)
         (self.sweep_dir / TOKEN_FILE).write_text(self.token)
