@@ -31,6 +31,10 @@ def write_results(d, rows):
     return d
 
 
+def pick(rows, loss, delay, metric):
+    return next(r for r in rows if r["loss_prob"] == loss and r["delay_s"] == delay and r["metric"] == metric)
+
+
 def synthetic(tmp_path, n=20):
     """Cell (0.5, 0) = baseline + 0.1 + per-seed noise shared by the baseline (so the paired
     difference is exactly 0.1 + small noise); success 1 -> 0 on the first 6 seeds."""
@@ -87,21 +91,21 @@ def test_compare_pairs_by_seed_against_the_baseline_cell(tmp_path):
     d = synthetic(tmp_path)
     axes, rows = compare(d, ["loss_prob=0"])
     assert axes == ["loss_prob", "delay_s"]
-    r = next(r for r in rows if r["loss_prob"] == 0.5 and r["delay_s"] == 0.0 and r["metric"] == "formation_error_final")
+    r = pick(rows, 0.5, 0.0, "formation_error_final")
     assert r["pairs"] == 20 and r["method"] == "bootstrap"
     assert r["diff"] == pytest.approx(0.1 + 0.01 * np.mean([(i % 3) - 1 for i in range(20)]))
     assert r["diff_lo"] < r["diff"] < r["diff_hi"] and r["diff_hi"] - r["diff_lo"] < 0.02   # pairing removes the spread
     # the baseline of (0.5, 2) is (0, 2): same delay kept; the seed-99 run has no pair
-    r2 = next(r for r in rows if r["loss_prob"] == 0.5 and r["delay_s"] == 2.0 and r["metric"] == "formation_error_final")
+    r2 = pick(rows, 0.5, 2.0, "formation_error_final")
     assert r2["pairs"] == 20 and r2["diff"] == pytest.approx(r["diff"])
-    s = next(r for r in rows if r["loss_prob"] == 0.5 and r["delay_s"] == 0.0 and r["metric"] == "success")
+    s = pick(rows, 0.5, 0.0, "success")
     assert s["successes"] == 14 and s["diff"] == pytest.approx(-0.3)
     assert next(r for r in rows if r["loss_prob"] == 0.0 and r["metric"] == "success")["is_baseline"] == 1
     # both keys: every cell against the perfect channel
     _, rows2 = compare(d, ["loss_prob=0", "delay_s=0"], metrics=["formation_error_final", "min_separation_m"])
-    r3 = next(r for r in rows2 if r["loss_prob"] == 0.0 and r["delay_s"] == 2.0 and r["metric"] == "formation_error_final")
+    r3 = pick(rows2, 0.0, 2.0, "formation_error_final")
     assert r3["diff"] == pytest.approx(0.4)
-    sep = next(r for r in rows2 if r["loss_prob"] == 0.0 and r["delay_s"] == 2.0 and r["metric"] == "min_separation_m")
+    sep = pick(rows2, 0.0, 2.0, "min_separation_m")
     assert sep["method"] == "t" and sep["diff"] == pytest.approx(-2.0) and sep["diff_lo"] == pytest.approx(-2.0)
     text = table(axes, rows, markdown=True)
     assert text.count("\n") == 1 + 4 and "14/20 [" in text and "baseline" in text

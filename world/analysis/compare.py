@@ -281,7 +281,7 @@ def table(axes: list[str], rows: list[dict], markdown: bool = False) -> str:
         return "\n".join(out)
     widths = [max(len(h), *(len(line[i]) for line in lines)) for i, h in enumerate(head)]
     fmt = "  ".join(f"{{:<{w}}}" for w in widths)
-    return "\n".join([fmt.format(*head), fmt.format(*("-" * w for w in widths))] + [fmt.format(*l) for l in lines])
+    return "\n".join([fmt.format(*head), fmt.format(*("-" * w for w in widths))] + [fmt.format(*ln) for ln in lines])
 
 
 def write_rows(path: Path, axes: list[str], rows: list[dict]) -> Path:

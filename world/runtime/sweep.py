@@ -42,7 +42,6 @@ import fcntl
 import hashlib
 import io
 import itertools
-import json
 import math
 import multiprocessing
 import shutil
@@ -68,6 +67,7 @@ from typing import Any
 
 import numpy as np
 
+from comms.runfolder import RunFolder
 from config.fields import param
 from config.schema import ConfigError, build, resolve_dataclass
 
@@ -330,23 +330,10 @@ def run_processes(scenario, run_dir: Path, stop: threading.Event | None = None) 
 
 
 def run_here(scenario, run_dir: Path, stop: threading.Event | None = None) -> dict:
-    """One run inside this process (``world.runtime.inprocess.run_inprocess``): identical trajectories."""
-    from world.runtime.inprocess import run_inprocess
-    from world.runtime.launcher import prepare_run_dir
-    prepare_run_dir(scenario, run_dir, "inprocess", {"mode": "inprocess"})
-    t0 = time.monotonic()
-    status, summary, error = "completed", {}, None
-    try:
-        summary = run_inprocess(scenario, run_dir, progress=_stopper(stop))
-    except Exception as exc:
-        status, error = "failed", f"{type(exc).__name__}: {exc}"
-    (run_dir / "summary.json").write_text(json.dumps(summary, indent=2, default=float))
-    record = json.loads((run_dir / "run.json").read_text())
-    record.update(status=status, wall_s=time.monotonic() - t0, stop_reason=summary.get("stop_reason"))
-    if error:
-        record["error"] = error
-    (run_dir / "run.json").write_text(json.dumps(record, indent=2))
-    return record
+    """One run inside this process (``world.runtime.inprocess.run_inprocess_record``, the one
+    in-process run path): identical trajectories to the multi-process fleet."""
+    from world.runtime.inprocess import run_inprocess_record
+    return run_inprocess_record(scenario, run_dir, progress=_stopper(stop))
 
 
 def run_task(task: RunTask, work_root: str | Path, runner: Runner | None = None,
@@ -407,9 +394,8 @@ def run_task(task: RunTask, work_root: str | Path, runner: Runner | None = None,
 def write_sweep_json(folder: Path, out: Outcome) -> None:
     info = {"key": out.key, "name": out.name, "status": out.status, "error": out.error,
             "runner": out.runner, "host": out.host, "wall_s": out.wall_s, "attempt": out.attempt}
-    tmp = Path(folder) / "sweep.json.tmp"
-    tmp.write_text(json.dumps(info, indent=2))
-    tmp.replace(Path(folder) / "sweep.json")
+    rf = RunFolder(folder)
+    rf.write_json(rf.sweep_record, info)
 
 
 def pack_folder(folder: Path) -> bytes:
@@ -428,12 +414,9 @@ def unpack_folder(data: bytes, dest: Path) -> None:
 
 def finished_result(spec: RunSpec, run_dir: Path) -> RunResult | None:
     """The result of a finished run folder with the right key, or None if it must be (re)run."""
-    try:
-        info = json.loads((run_dir / "sweep.json").read_text())
-        m = json.loads((run_dir / "metrics.json").read_text())
-    except (OSError, ValueError):
-        return None
-    if not (isinstance(info, dict) and isinstance(m, dict)) or info.get("key") != spec.key:
+    rf = RunFolder(run_dir)
+    info, m = rf.read_json(rf.sweep_record), rf.read_json(rf.metrics)
+    if info.get("key") != spec.key:
         return None
     if info.get("status") != "completed" or m.get("status") != "completed":
         return None
@@ -462,7 +445,7 @@ def finalize(out: Outcome, spec: RunSpec, runs_dir: Path) -> RunResult:
     else:
         dest.mkdir(parents=True)
     write_sweep_json(dest, out)
-    if out.status != "completed" and not (dest / "metrics.json").exists():
+    if out.status != "completed" and not RunFolder(dest).metrics.exists():
         from world.analysis.metrics import write_metrics
         write_metrics(dest, {**out.metrics, "status": out.status, "run": {"error": out.error}})
     return RunResult(spec=spec, status=out.status, metrics=out.metrics, wall_s=out.wall_s, error=out.error,
