@@ -268,6 +268,14 @@ def test_intervals():
     assert m == 0.75 and 0.0 < lo < 0.75 < hi <= 1.0
     assert interval([None, float("nan")])[3] == 0
     assert interval([5.0]) == (5.0, 5.0, 5.0, 1)
+    # Wilson (scipy.stats.binomtest): 3 of 4
+    assert interval([1, 1, 0, 1], binary=True)[1:3] == pytest.approx((0.3006418, 0.9544127), abs=1e-6)
+    # a bounded metric near its bound: the t-interval leaves the range, the bootstrap one does not
+    vals = [0.0, 0.0, 0.0, 0.1, 0.9]
+    assert interval(vals)[1] < 0.0
+    m, lo, hi, n = interval(vals, bounded=True)
+    assert 0.0 <= lo <= m <= hi <= 0.9 and n == 5
+    assert interval(vals, bounded=True) == interval(vals, bounded=True)      # seeded: repeatable
 
 
 @pytest.mark.unit

@@ -23,6 +23,7 @@ import numpy as np
 
 from comms.channel import Link, SendSchedule
 from comms.messages import Estimate
+from config.angles import wrap_angle
 from config.seeding import rng
 from vehicle import state as S
 from vehicle.control import ControllerState, autopilot
@@ -49,10 +50,6 @@ def ground_velocity(x: np.ndarray) -> np.ndarray:
     """Horizontal over-ground velocity (NED) from body velocities and heading (level flight)."""
     c, s = math.cos(x[S.PSI]), math.sin(x[S.PSI])
     return np.array([x[S.U] * c - x[S.V] * s, x[S.U] * s + x[S.V] * c])
-
-
-def _wrap(a: float) -> float:
-    return (a + math.pi) % (2 * math.pi) - math.pi
 
 
 @dataclass
@@ -97,6 +94,7 @@ class VehicleAgent:
         self.links = {j: Link(scenario.channel, seed, j, vid) for j in scenario.ids if j != vid}
         self.schedule = SendSchedule(scenario.channel.min_interval_s)
         self.ctrl = ControllerState()
+        self.rotor_state = None  # the guidance rotor's circulation sides (hysteresis), state in/out
         self.u_act = np.zeros(S.N_INPUTS)
         self.obstacles: list = []
         self.waypoint = np.asarray(scenario.mission.waypoint, float)
@@ -173,7 +171,8 @@ class VehicleAgent:
         pos = xh[S.X:S.Z]
         vel = ground_velocity(xh)
         f, parts = total_force(pos, vel, self.waypoint, self.obstacles, self.peers.positions(),
-                               self.sc.guidance)
+                               self.sc.guidance, rotor_state=self.rotor_state)
+        self.rotor_state = parts.rotor_state
         cmd = condition(f, xh[S.U], xh[S.PSI], xh[S.R], self.sc.guidance)
         u_act, self.ctrl = autopilot(xh, cmd, self.depth_c, self.ctrl, self.sc.control, self.plant)
         self.u_act = np.asarray(u_act, float)
@@ -192,8 +191,8 @@ class VehicleAgent:
             jdx = [S.U, S.V, S.PSI]
             cov[2:, 2:] = J @ P[np.ix_(jdx, jdx)] @ J.T
             cov = 0.5 * (cov + cov.T)
-            msg = Estimate(sender=self.id, seq=self.seq, t=t, pos=tuple(float(v) for v in xh[S.X:S.PHI]),
-                           vel=(float(vel[0]), float(vel[1])), heading=float(_wrap(xh[S.PSI])),
+            msg = Estimate(sender=self.id, seq=self.seq, t=t, pos=tuple(float(v) for v in xh[S.X:S.PHI]),  # type: ignore[arg-type]
+                           vel=(float(vel[0]), float(vel[1])), heading=float(wrap_angle(xh[S.PSI])),
                            speed=float(xh[S.U]), cov=tuple(float(v) for v in cov.ravel()),
                            tx_pos=(float(self.x[S.X]), float(self.x[S.Y])))
             self.counts["tx"] += 1

@@ -26,6 +26,7 @@ import math
 import sys
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -200,7 +201,7 @@ def compare(sweep_dir: Path, baseline: list[str], metrics: list[str] | None = No
         raise CompareError(f"unknown metric(s) {unknown}; results.csv has {list(rows[0])[len(axes) + 6:]}")
     data: dict[tuple, dict[str, dict[int, float]]] = {}
     for r in rows:
-        cell = tuple(_num(r[a]) for a in axes)
+        cell = tuple(_num(r[a]) or 0.0 for a in axes)
         slot = data.setdefault(cell, {m: {} for m in names})
         if r.get("status") != "completed":
             continue
@@ -216,7 +217,7 @@ def compare(sweep_dir: Path, baseline: list[str], metrics: list[str] | None = No
         for m in names:
             gen = rng(0, "compare", m, *[float(x) for x in cell])
             p = paired(m, data[bcell][m], data[cell][m], gen)
-            row = dict(zip(axes, cell))
+            row: dict[str, Any] = dict(zip(axes, cell))
             row.update(metric=m, method=p.method, pairs=p.n, baseline_mean=p.base_mean, cell_mean=p.cell_mean,
                        diff=p.diff, diff_lo=p.lo, diff_hi=p.hi, diff_sd=p.sd, n80=p.n80, is_baseline=int(bcell == cell))
             if p.rate is not None:

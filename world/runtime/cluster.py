@@ -133,7 +133,7 @@ class DaskExecutor:
 
     def describe(self) -> str:
         try:
-            n = len(self.client.scheduler_info().get("workers", {}))
+            n = str(len(self.client.scheduler_info().get("workers", {})))
         except Exception:
             n = "?"
         addr = getattr(self.client.scheduler, "address", "?")
@@ -173,8 +173,8 @@ class DaskExecutor:
                 out.append((task, Outcome(key=task.key, name=task.name, status="interrupted", error="cancelled",
                                           metrics={})))
             else:
-                exc = fut.exception()
-                out.append((task, failed_outcome(task, f"{type(exc).__name__}: {exc}")))
+                err = fut.exception()
+                out.append((task, failed_outcome(task, f"{type(err).__name__}: {err}")))
             fut.release()
         return out
 
