@@ -2,9 +2,12 @@
 
 The launcher writes the run folder (resolved scenario, seed, versions, run id), creates the run's
 secret (handed to the children in their environment, never on a command line, never logged), starts
-the world process and one process per vehicle with ``subprocess`` (never ``fork``), relays progress,
-and shuts everything down cleanly on Ctrl-C, SIGTERM or any failure.
-:class:`world.runtime.supervisor.Supervisor` is the one place that starts, watches and stops processes.
+the world process with ``subprocess`` and one process per vehicle, relays progress, and shuts
+everything down cleanly on Ctrl-C, SIGTERM or any failure. :class:`world.runtime.supervisor.Supervisor`
+is the one place that starts, watches and stops processes. Vehicles are forked from a warm fork server
+(``world/runtime/forkserver.py``: imports and compiled kernels loaded once, no zenoh session and no
+thread at fork time), or, with ``AUVFLEET_SPAWN=exec`` or if the server cannot start, each started
+with ``subprocess``; either way a vehicle is ``python -m vehicle`` in its own session.
 """
 from __future__ import annotations
 
@@ -22,6 +25,8 @@ from typing import Any
 from comms.auth import ENV_NAME, new_secret, secret_to_env
 from comms.runfolder import RunFolder
 from comms.zenoh_config import endpoint_for_run
+from world.runtime.forkserver import ForkServer
+from world.runtime.forkserver import enabled as forkserver_enabled
 from world.runtime.outcome import death_lines, outcome
 from world.runtime.supervisor import Child, Supervisor  # noqa: F401  (re-exported)
 
@@ -132,6 +137,9 @@ def launch(scenario, run_dir: Path, *, quiet: bool = False, inherit_signals: boo
     world_end: dict | None = None
     started = False
     try:
+        if forkserver_enabled(env):
+            RunFolder(run_dir).make()
+            sup.forkserver = ForkServer.start(resolved, env, open(RunFolder(run_dir).stderr("forkserver"), "ab"))
         world = sup.start("world", [sys.executable, "-m", "world", *common, "--endpoint", endpoint,
                                     "--join-timeout", str(join_timeout_s)], read_events=True)
         # wait for the router to listen before starting its clients
@@ -149,9 +157,10 @@ def launch(scenario, run_dir: Path, *, quiet: bool = False, inherit_signals: boo
         if not listening:
             raise RuntimeError("the world process did not start listening "
                                f"(see {run_dir / 'logs' / 'world.err'})")
+        if sup.forkserver is not None and not sup.forkserver.wait_ready(60.0):
+            sup.forkserver = None                   # warm-up failed: start the vehicles one by one
         for v in scenario.vehicles:
-            sup.start(f"vehicle-{v.id}", [sys.executable, "-m", "vehicle", *common, "--id", str(v.id),
-                                          "--endpoint", endpoint])
+            sup.start_vehicle(f"vehicle-{v.id}", [*common, "--id", str(v.id), "--endpoint", endpoint])
         while True:
             if interrupted:
                 status["status"] = f"interrupted ({interrupted[0]})"
@@ -199,6 +208,8 @@ def launch(scenario, run_dir: Path, *, quiet: bool = False, inherit_signals: boo
         if progress:
             progress.done()
         sup.stop_all()
+        if sup.forkserver is not None:
+            sup.forkserver.close()
         for s, h in old_handlers.items():
             signal.signal(s, h)
     folder = RunFolder(run_dir)
