@@ -12,7 +12,7 @@ import time
 from pathlib import Path
 from typing import cast
 
-from comms.messages import Estimate, Sensing, Tick, decode, encode
+from comms.messages import PEER_TYPES, Estimate, Sensing, Tick, decode, encode
 from comms.runfolder import RunFolder
 from comms.runlog import LogWriter
 from vehicle.agent import VehicleAgent
@@ -36,7 +36,7 @@ def run_inprocess(scenario, run_dir: Path, *, progress=None, key: bytes | None =
         t0 = time.monotonic()
         while True:
             tick = cast(Tick, decode(encode(world.tick(), key), key, expect="tick"))
-            heard = [cast(Estimate, decode(b, key, expect="estimate")) for b in in_flight]
+            heard = [cast(Estimate, decode(b, key, expect=PEER_TYPES)) for b in in_flight]
             in_flight = []
             for vid in tick.alive:
                 agent = agents[vid]

@@ -1,7 +1,9 @@
 """The Supervisor: the one place that starts, watches and stops the processes of a run.
 
-Children are started with ``subprocess`` (never ``fork``) in their own session, with stdout/stderr
-to the run folder's logs (the world's stdout is read as JSON events); ``stop_all`` sends SIGTERM and
+Children are started with ``subprocess`` in their own session, with stdout/stderr to the run
+folder's logs (the world's stdout is read as JSON events); vehicles may instead be forked from the
+run's warm fork server (``start_vehicle``, ``world/runtime/forkserver.py``: same session, files and
+exit codes, a :class:`ForkedProc` with the ``Popen`` surface); ``stop_all`` sends SIGTERM and
 SIGCONT (a stopped, frozen process must wake to exit) and SIGKILLs what is left after a grace time.
 """
 from __future__ import annotations
@@ -11,18 +13,20 @@ import os
 import queue
 import signal
 import subprocess
+import sys
 import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from comms.runfolder import RunFolder
+from world.runtime.forkserver import ForkedProc, ForkServer
 
 
 @dataclass
 class Child:
     name: str
-    proc: subprocess.Popen
+    proc: subprocess.Popen | ForkedProc
     started: float
     returncode: int | None = None
     ended: float | None = None
@@ -36,6 +40,20 @@ class Supervisor:
     env: dict
     children: dict[str, Child] = field(default_factory=dict)
     events: "queue.Queue[dict]" = field(default_factory=queue.Queue)
+    forkserver: ForkServer | None = None       # warm vehicle fork server (world/runtime/forkserver.py)
+
+    def start_vehicle(self, name: str, args: list[str]) -> Child:
+        """``python -m vehicle args``: forked from the warm fork server when there is one (same
+        run-folder files, own session), else started as its own interpreter."""
+        if self.forkserver is not None:
+            folder = RunFolder(self.run_dir)
+            folder.make()
+            proc = self.forkserver.spawn(name, args, str(folder.stdout(name)), str(folder.stderr(name)))
+            if proc is not None:
+                child = Child(name, proc, time.time())
+                self.children[name] = child
+                return child
+        return self.start(name, [sys.executable, "-m", "vehicle", *args])
 
     def start(self, name: str, argv: list[str], *, read_events: bool = False) -> Child:
         folder = RunFolder(self.run_dir)
