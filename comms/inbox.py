@@ -11,11 +11,11 @@ from __future__ import annotations
 from collections import Counter
 
 from comms import keys
-from comms.messages import MessageError, decode
+from comms.messages import PEER_TYPES, MessageError, decode
 
 # the message type each key family must carry, and whether the key's vehicle id must match a field
 _FAMILY = {
-    "estimate": ("estimate", "sender"),
+    "estimate": (PEER_TYPES, "sender"),      # Estimate (ideal modem) or Frame (acoustic modems)
     "truth": ("truth", "sender"),
     "ack": ("ack", "sender"),
     "telemetry": ("telemetry", "sender"),
@@ -42,8 +42,8 @@ def family(key: str) -> str | None:
 class Inbox:
     def __init__(self, secret: bytes | None) -> None:
         self.secret = secret
-        self.accepted = Counter()
-        self.dropped = Counter()        # reason -> count
+        self.accepted: Counter[str] = Counter()
+        self.dropped: Counter[str] = Counter()        # reason -> count
 
     def accept(self, key: str, payload: bytes):
         fam = family(key)

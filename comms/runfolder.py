@@ -5,6 +5,7 @@ RUN_DIR/
   scenario.toml      the resolved scenario           run.json       the run record (status, exit codes)
   summary.json       the world's summary             metrics.json   the metrics of the run
   report.md          the report                      figures/       its figures
+  sweep.json         a sweep's record of the run (key, status, error, host; world.runtime.sweep)
   logs/world.msgpack, logs/vehicle-<id>.msgpack      one append-only log per process
   logs/<name>.err, logs/<name>.out                   each child process's stderr / stdout
   zenoh.sock         the router's unix socket (default transport)
@@ -66,6 +67,10 @@ class RunFolder:
     @property
     def metrics(self) -> Path:
         return self.root / "metrics.json"
+
+    @property
+    def sweep_record(self) -> Path:
+        return self.root / "sweep.json"
 
     @property
     def report(self) -> Path:

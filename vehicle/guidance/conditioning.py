@@ -42,6 +42,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from config.angles import wrap_angle
+from vehicle import kernels
 from vehicle.control import Command
 from vehicle.guidance.params import GuidanceParams
 
@@ -221,11 +223,6 @@ def heading_frame(f, psi):
     return f[..., 0] * c + f[..., 1] * s, -f[..., 0] * s + f[..., 1] * c
 
 
-def wrap_angle(a):
-    """Wrap to (-pi, pi]."""
-    return np.pi - np.mod(np.pi - np.asarray(a, dtype=float), 2.0 * np.pi)
-
-
 def command_from_clamped(f_par, f_perp, u_prev, psi_prev, r_prev, params: GuidanceParams):
     """(udot_c, u_c, r_c, psi_c) arrays from an admissible heading-frame f (eqs. 81-84).
 
@@ -312,7 +309,17 @@ def condition_batch(f, u_prev, psi_prev, r_prev, params: GuidanceParams):
 
 
 def condition(f, u_prev: float, psi_prev: float, r_prev: float, params: GuidanceParams) -> Command:
-    """Clamp the global-frame force f (2,) (from total_force) and form c = [udot_c u_c r_c psi_c]."""
+    """Clamp the global-frame force f (2,) (from total_force) and form c = [udot_c u_c r_c psi_c].
+
+    Runs the compiled kernel (vehicle.kernels.guidance) unless AUVFLEET_KERNELS=numpy."""
+    if kernels.compiled():
+        from vehicle.kernels.guidance import call_condition
+        return call_condition(f, u_prev, psi_prev, r_prev, params)
+    return condition_reference(f, u_prev, psi_prev, r_prev, params)
+
+
+def condition_reference(f, u_prev: float, psi_prev: float, r_prev: float, params: GuidanceParams) -> Command:
+    """The readable numpy implementation of :func:`condition` (the kernels' oracle)."""
     udot_c, u_c, r_c, psi_c = condition_batch(np.asarray(f, dtype=float).reshape(2), u_prev, psi_prev,
                                               r_prev, params)
     return Command(udot_c=float(udot_c), u_c=float(u_c), r_c=float(r_c), psi_c=float(psi_c))

@@ -1,8 +1,11 @@
 """The ``auvfleet`` command line.
 
-  auvfleet run SCENARIO [--seed N] [--out DIR] [--inprocess] [--no-report] [--quiet]
+  auvfleet run SCENARIO [--seed N] [--out DIR] [--inprocess] [--no-report] [--quiet] [--live [--port P]]
   auvfleet report RUN_DIR
-  auvfleet sweep EXPERIMENT [--jobs N] [--out DIR]
+  auvfleet view RUN_DIR [--out FILE.html] [--mp4 FILE] [--gif FILE] [--dt S]
+  auvfleet sweep EXPERIMENT [--jobs N | --cluster local:N|tcp://HOST:PORT] [--runner processes|inprocess]
+                 [--seeds N] [--ship] [--out DIR]
+  auvfleet compare SWEEP_DIR --baseline KEY=VALUE [--baseline KEY=VALUE ...] [--metric M ...]
   auvfleet validate SCENARIO
   auvfleet demo [--out DIR]
 
@@ -38,11 +41,27 @@ def cmd_run(args) -> int:
     print(f"auvfleet: {scenario.run.name}, seed {scenario.seed}, {len(scenario.vehicles)} vehicles, "
           f"{'in-process' if args.inprocess else 'one process per vehicle over zenoh'} -> {run_dir}",
           file=sys.stderr)
-    if args.inprocess:
-        record = run_inprocess_cli(scenario, run_dir, quiet=args.quiet)
-    else:
+    def runner(sc, rd):
+        if args.inprocess:
+            return run_inprocess_cli(sc, rd, quiet=args.quiet)
         from world.runtime.launcher import launch
-        record = launch(scenario, run_dir, quiet=args.quiet)
+        return launch(sc, rd, quiet=args.quiet)
+
+    if args.live and args.live_source == "monitor" and args.inprocess:
+        print("error: --live-source monitor needs a zenoh fleet (not --inprocess)", file=sys.stderr)
+        return 2
+    if args.live:
+        from world.analysis.view.live import LiveViewError, live_run
+        source = args.live_source if args.live_source != "auto" else ("logs" if args.inprocess else "monitor")
+        try:
+            record = live_run(scenario, run_dir, runner, port=args.port, hold_s=args.live_hold, source=source,
+                              announce=lambda url: print(f"auvfleet: live view at {url}", file=sys.stderr,
+                                                         flush=True))
+        except LiveViewError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
+    else:
+        record = runner(scenario, run_dir)
     from world.runtime.outcome import death_line, exit_code
     for d in record.get("deaths", []):
         print(f"auvfleet: {death_line(d)}", file=sys.stderr)
@@ -51,6 +70,7 @@ def cmd_run(args) -> int:
     ok = record["status"] == "completed"
     if ok and not args.no_report:
         _report(run_dir)
+        _view(run_dir)
     return exit_code(record["status"])
 
 
@@ -75,6 +95,43 @@ def _report(run_dir: Path) -> None:
     print(f"auvfleet: report written to {out}", file=sys.stderr)
 
 
+def _view(run_dir: Path) -> None:
+    from world.analysis.view import write_view
+    out = write_view(run_dir)
+    print(f"auvfleet: replay written to {out} ({out.stat().st_size / 1e6:.2f} MB)", file=sys.stderr)
+
+
+def cmd_view(args) -> int:
+    run_dir = Path(args.run_dir)
+    if not (run_dir / "logs").is_dir():
+        print(f"error: {run_dir}: not a run folder (no logs/)", file=sys.stderr)
+        return 2
+    if not args.dt > 0:
+        print(f"error: --dt must be > 0 (got {args.dt})", file=sys.stderr)
+        return 2
+    from world.analysis.view import write_view
+    if args.mp4 or args.gif:
+        from world.analysis.view.video import VideoError, write_video
+        for path, fmt in ((args.mp4, "mp4"), (args.gif, "gif")):
+            if path:
+                try:
+                    out = write_video(run_dir, Path(path), fmt=fmt, fps=args.fps, speed=args.speed,
+                                      dt=args.dt)
+                except (VideoError, OSError) as exc:
+                    print(f"error: {exc}", file=sys.stderr)
+                    return 2
+                print(f"auvfleet: {fmt} written to {out} ({out.stat().st_size / 1e6:.2f} MB)", file=sys.stderr)
+        if not args.out:
+            return 0
+    try:
+        out = write_view(run_dir, Path(args.out) if args.out else None, dt=args.dt)
+    except OSError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(f"auvfleet: replay written to {out} ({out.stat().st_size / 1e6:.2f} MB)", file=sys.stderr)
+    return 0
+
+
 def cmd_report(args) -> int:
     run_dir = Path(args.run_dir)
     from comms.runfolder import RunFolder
@@ -86,8 +143,29 @@ def cmd_report(args) -> int:
 
 
 def cmd_sweep(args) -> int:
-    from world.runtime.sweep import run_sweep
-    return run_sweep(Path(args.experiment), out=Path(args.out) if args.out else None, jobs=args.jobs)
+    from world.runtime.cluster import ClusterUnavailable, parse_cluster
+    from world.runtime.sweep import SweepBusy, run_sweep
+    try:
+        if args.cluster is not None:
+            parse_cluster(args.cluster)
+        return run_sweep(Path(args.experiment), out=Path(args.out) if args.out else None, jobs=args.jobs,
+                         runner=args.runner, cluster=args.cluster, ship=args.ship, seeds=args.seeds)
+    except (SweepBusy, ClusterUnavailable) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except ValueError as exc:          # parse_cluster
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+
+
+def cmd_compare(args) -> int:
+    from world.analysis.compare import CompareError, run_compare
+    try:
+        return run_compare(Path(args.sweep_dir), args.baseline, metrics=args.metric or None,
+                           out=Path(args.out) if args.out else None, markdown=args.markdown)
+    except CompareError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
 
 
 def cmd_validate(args) -> int:
@@ -117,15 +195,49 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--inprocess", action="store_true", help="run every vehicle in this process")
     p.add_argument("--no-report", action="store_true", help="do not write the report at the end")
     p.add_argument("--quiet", action="store_true", help="no progress line")
+    p.add_argument("--live", action="store_true",
+                   help="serve a live view of the run on http://127.0.0.1:PORT/ while it runs")
+    p.add_argument("--port", type=int, default=0, help="--live: loopback port (default: a free one)")
+    p.add_argument("--live-source", choices=("auto", "monitor", "logs"), default="auto",
+                   help="--live: the zenoh monitor keys (auto for a process fleet) or the run folder's "
+                        "logs (auto with --inprocess)")
+    p.add_argument("--live-hold", type=float, default=0.0,
+                   help="--live: keep serving this many seconds after the run (the page keeps its data anyway)")
     p.set_defaults(fn=cmd_run)
+    p = sub.add_parser("view", help="write the interactive replay (HTML) or a video of a run")
+    p.add_argument("run_dir")
+    p.add_argument("--out", default=None, help="HTML file (default RUN_DIR/view.html)")
+    p.add_argument("--mp4", default=None, help="write an MP4 video (needs the 'video' extra)")
+    p.add_argument("--gif", default=None, help="write an animated GIF")
+    p.add_argument("--dt", type=float, default=1.0, help="simulated seconds between shown samples")
+    p.add_argument("--fps", type=int, default=15, help="video frames per second")
+    p.add_argument("--speed", type=float, default=20.0, help="video: simulated seconds per video second")
+    p.set_defaults(fn=cmd_view)
     p = sub.add_parser("report", help="write metrics.json and figures of a finished run")
     p.add_argument("run_dir")
     p.set_defaults(fn=cmd_report)
     p = sub.add_parser("sweep", help="run a grid of channel parameters x seeds")
     p.add_argument("experiment", help="experiment TOML")
-    p.add_argument("--jobs", type=int, default=2, help="runs at the same time")
+    p.add_argument("--jobs", type=int, default=2, help="runs at the same time on this machine (no Dask)")
+    p.add_argument("--cluster", default=None, metavar="local:N|tcp://HOST:PORT",
+                   help="run on Dask: a LocalCluster of N workers, or a running scheduler")
+    p.add_argument("--runner", choices=("processes", "inprocess"), default=None,
+                   help="a real multi-process fleet per run, or one process per run "
+                        "(identical trajectories; default: the experiment's mode)")
+    p.add_argument("--seeds", type=int, default=None, metavar="N", help="only the first N seeds")
+    p.add_argument("--ship", action="store_true",
+                   help="with --cluster: ship every run folder back to this machine even if the "
+                        "workers can see the sweep folder")
     p.add_argument("--out", default=None, help="sweep folder")
     p.set_defaults(fn=cmd_sweep)
+    p = sub.add_parser("compare", help="paired differences of a sweep's cells against a baseline cell")
+    p.add_argument("sweep_dir")
+    p.add_argument("--baseline", action="append", required=True, metavar="KEY=VALUE",
+                   help="the baseline value of a swept parameter (repeat for several)")
+    p.add_argument("--metric", action="append", default=None, help="metric(s) to compare (default: the key ones)")
+    p.add_argument("--out", default=None, help="CSV to write (default SWEEP_DIR/compare-<baseline>.csv)")
+    p.add_argument("--markdown", action="store_true", help="print a Markdown table")
+    p.set_defaults(fn=cmd_compare)
     p = sub.add_parser("validate", help="check a scenario file")
     p.add_argument("scenario")
     p.set_defaults(fn=cmd_validate)
