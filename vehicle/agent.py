@@ -39,7 +39,6 @@ from config.angles import wrap_angle
 from config.seeding import rng
 from vehicle import state as S
 from vehicle.control import ControllerState, autopilot
-from vehicle.dynamics import derivative
 from vehicle.estimation import SPUKF
 from vehicle.guidance.conditioning import condition
 from vehicle.guidance.field import total_force
@@ -285,16 +284,20 @@ class VehicleAgent:
                 self.log("tx", t=t, seq=self.seq)
 
         if self.k_sample % self.sc.logging.step_every == 0:
+            pids = self.peers.ids()
             self.log("step", t=t, x=self.x, xhat=xh, Pdiag=np.diag(self.ukf.P), y=y, u=self.u_act,
+                     Pxy=float(self.ukf.P[S.X, S.Y]),
                      cmd=(cmd.udot_c, cmd.u_c, cmd.r_c, cmd.psi_c), force=f,
-                     peers=self.peers.ids(), peer_pos=self.peers.positions(),
-                     peer_var=[float(np.trace(self.peers.beliefs[p].cov[:2, :2])) for p in self.peers.ids()],
-                     peer_age=[t - self.peers.beliefs[p].t_source for p in self.peers.ids()],
+                     peers=pids, peer_pos=self.peers.positions(),
+                     peer_var=[float(np.trace(self.peers.beliefs[p].cov[:2, :2])) for p in pids],
+                     # believed position covariance of each peer (xx, xy, yy): the viewer's ellipses
+                     peer_cov=[(float(c[0, 0]), float(c[0, 1]), float(c[1, 1]))
+                               for c in (self.peers.beliefs[p].cov for p in pids)],
+                     peer_age=[t - self.peers.beliefs[p].t_source for p in pids],
                      used=getattr(report, "used", None), gated=getattr(report, "gated", None),
                      nobs=len(self.obstacles))
 
-        xn = rk4_step(lambda x, u: derivative(x, u, self.plant), self.x, self.u_act, self.T,
-                      substeps=self.plant_substeps)
+        xn = rk4_step(self.plant.rhs, self.x, self.u_act, self.T, substeps=self.plant_substeps)
         self.x = self.proc.apply(xn)
         self.ukf.predict(self.u_act)
         self.k_sample += 1
