@@ -2,12 +2,14 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from config.scenario import FaultSpec
 from world.runtime.inprocess import run_inprocess
 from world.analysis.rundata import load_run
 
 
+@pytest.mark.slow          # an in-process fleet run of about 15 s CPU: kept out of `make test-fast`
 def test_usbl_storm_widens_own_and_peer_beliefs_and_the_fleet_completes(short_sim1, tmp_path):
     storm = FaultSpec(vehicle=0, channels=("x", "y"), start_s=30.0, duration_s=120.0)
     sc = short_sim1.replace_block("world", t_max_s=170.0)
