@@ -29,8 +29,15 @@ def _pid(sup, name):
     return sup.children[name].proc.pid
 
 
+def paced(sc, warp: float = 10.0):
+    """Real-time mode (same trajectories as lockstep): the world's progress events (about one per
+    wall second) then fall every ``warp`` simulated seconds, so a fault hooked on a simulated time
+    lands mid-run even when the fleet could run a minute of simulation in a second of wall time."""
+    return sc.replace_block("clock", mode="realtime", time_warp=warp)
+
+
 def test_killed_vehicle_is_detected_and_the_fleet_goes_on(short_sim1, tmp_path):
-    sc = short_sim1.replace_block("world", t_max_s=80.0)
+    sc = paced(short_sim1.replace_block("world", t_max_s=80.0))
     killed = {}
 
     def hook(ev, sup):
@@ -68,7 +75,7 @@ def test_killed_vehicle_is_detected_and_the_fleet_goes_on(short_sim1, tmp_path):
 
 
 def test_world_death_makes_every_vehicle_exit_with_its_log(short_sim1, tmp_path):
-    sc = short_sim1.replace_block("world", t_max_s=300.0)
+    sc = paced(short_sim1.replace_block("world", t_max_s=300.0))
     killed = {}
 
     def hook(ev, sup):
@@ -141,7 +148,7 @@ def test_garbage_on_the_fleet_keys_is_dropped_and_counted(short_sim1, tmp_path):
             th.start()
             threads.append(th)
 
-    rec = launch(short_sim1, tmp_path / "run", quiet=True, inherit_signals=False, on_event=hook,
+    rec = launch(paced(short_sim1), tmp_path / "run", quiet=True, inherit_signals=False, on_event=hook,
                  secret=secret)
     assert sent.is_set()
     assert rec["status"] == "completed" and set(rec["exit_codes"].values()) == {0}, rec
@@ -228,7 +235,7 @@ def test_two_fleets_at_once_share_nothing(short_sim1, tmp_path):
 
 
 def test_frozen_vehicle_is_dropped_by_the_lease_and_the_fleet_goes_on(short_sim1, tmp_path):
-    sc = short_sim1.replace_block("world", t_max_s=60.0)
+    sc = paced(short_sim1.replace_block("world", t_max_s=60.0))
     frozen = {}
 
     def hook(ev, sup):

@@ -82,9 +82,12 @@ def test_ctrl_c_stops_the_whole_fleet_cleanly(tmp_path):
     proc = subprocess.Popen([sys.executable, "-m", "world.runtime.cli", "run", "sim1", "--out", str(out)],
                             stderr=subprocess.PIPE, text=True)
     try:
-        for line in proc.stderr:                 # wait for the first progress line
-            if line.startswith("t ="):
+        seen = ""
+        while "s sim" not in seen:               # wait for the progress bar (tqdm: "... s sim ...")
+            ch = proc.stderr.read(1)
+            if not ch:
                 break
+            seen += ch
         proc.send_signal(signal.SIGINT)
         rest = proc.communicate(timeout=30)[1]
     finally:

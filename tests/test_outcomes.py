@@ -93,7 +93,8 @@ def test_a_run_in_which_every_vehicle_died_fails(short_sim1, tmp_path):
                 os.kill(sup.children[f"vehicle-{vid}"].proc.pid, signal.SIGKILL)
             killed.append(True)
 
-    rec = launch(short_sim1, tmp_path / "run", quiet=True, inherit_signals=False, on_event=hook)
+    paced = short_sim1.replace_block("clock", mode="realtime", time_warp=10.0)   # the kill lands mid-run
+    rec = launch(paced, tmp_path / "run", quiet=True, inherit_signals=False, on_event=hook)
     assert rec["status"] == "failed" and rec["reason"] == "no vehicles alive", rec
     assert exit_code(rec["status"]) == 1
     assert sorted(d["vehicle"] for d in rec["deaths"]) == sorted(short_sim1.ids)
