@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from comms.obstacles import Obstacle, PackedObstacles, pack_obstacles
+from vehicle import kernels
 from vehicle.guidance.lattice import lattice_forces
 from vehicle.guidance.params import GuidanceParams
 from vehicle.guidance.potentials import obstacle_force, waypoint_force
@@ -76,7 +77,21 @@ def total_force_batch(positions, velocities, waypoint, obstacles: Iterable[Obsta
     ``peer_valid`` (N, M) is False, are ignored. ``rotor_state``: the previous call's
     ``parts.rotor_state`` (sides (N, K)); None decides the rotor sides afresh (no hysteresis).
     Returns (f (N, 2), ForceParts of (N, 2) arrays, with the new ``rotor_state``).
+    Runs the compiled kernel (vehicle.kernels.guidance) unless AUVFLEET_KERNELS=numpy.
     """
+    if kernels.compiled():
+        from vehicle.kernels.guidance import call_total_force_batch
+        return call_total_force_batch(positions, velocities, waypoint, obstacles, peer_positions,
+                                      params, peer_valid, rotor_state)
+    return total_force_batch_reference(positions, velocities, waypoint, obstacles, peer_positions,
+                                       params, peer_valid, rotor_state)
+
+
+def total_force_batch_reference(positions, velocities, waypoint,
+                                obstacles: Iterable[Obstacle] | PackedObstacles, peer_positions,
+                                params: GuidanceParams, peer_valid=None,
+                                rotor_state: RotorState | None = None):
+    """The readable numpy implementation of :func:`total_force_batch` (the kernels' oracle)."""
     x = np.asarray(positions, dtype=float)
     v = np.asarray(velocities, dtype=float)
     packed = pack_obstacles(obstacles)
@@ -111,14 +126,20 @@ def total_force(position, velocity, waypoint: np.ndarray | None,
 
     position, velocity (2,); waypoint (2,) or None; peer_positions (M, 2) (M may be 0);
     ``rotor_state`` the previous ``parts.rotor_state`` (sides (K,)) or None.
+    Runs the compiled kernel (vehicle.kernels.guidance) unless AUVFLEET_KERNELS=numpy.
     """
+    if kernels.compiled():
+        from vehicle.kernels.guidance import call_total_force
+        return call_total_force(position, velocity, waypoint, obstacles, peer_positions, params,
+                                rotor_state)
     x = np.asarray(position, dtype=float).reshape(1, 2)
     v = np.asarray(velocity, dtype=float).reshape(1, 2)
     peers = np.asarray(peer_positions, dtype=float).reshape(1, -1, 2)
     if rotor_state is not None:
         rotor_state = RotorState(keys=rotor_state.keys,
                                  sides=np.asarray(rotor_state.sides, float).reshape(1, -1))
-    f, parts = total_force_batch(x, v, waypoint, obstacles, peers, params, rotor_state=rotor_state)
+    f, parts = total_force_batch_reference(x, v, waypoint, obstacles, peers, params,
+                                           rotor_state=rotor_state)
     rs = parts.rotor_state
     single = ForceParts(**{k: getattr(parts, k)[0] for k in
                            ("obstacles", "rotor", "waypoint", "vertices", "peers", "damping")},
