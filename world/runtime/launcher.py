@@ -31,6 +31,7 @@ from world.runtime.outcome import death_lines, outcome
 from world.runtime.supervisor import Child, Supervisor  # noqa: F401  (re-exported)
 
 SECRET_ENV = ENV_NAME
+WARM_BUDGET_S = 900.0   # longest wait for the vehicle fork server to warm up (a cold numba cache compiles)
 
 
 def versions() -> dict:
@@ -140,8 +141,11 @@ def launch(scenario, run_dir: Path, *, quiet: bool = False, inherit_signals: boo
         if forkserver_enabled(env):
             RunFolder(run_dir).make()
             sup.forkserver = ForkServer.start(resolved, env, open(RunFolder(run_dir).stderr("forkserver"), "ab"))
+        # with a fork server the vehicles exist only once it is warm (a cold numba cache: it compiles
+        # first); the world then waits longer and the launcher applies join_timeout_s from the spawn
+        world_join_s = join_timeout_s + (WARM_BUDGET_S if sup.forkserver is not None else 0.0)
         world = sup.start("world", [sys.executable, "-m", "world", *common, "--endpoint", endpoint,
-                                    "--join-timeout", str(join_timeout_s)], read_events=True)
+                                    "--join-timeout", str(world_join_s)], read_events=True)
         # wait for the router to listen before starting its clients
         deadline = time.monotonic() + 30.0
         listening = False
@@ -157,9 +161,17 @@ def launch(scenario, run_dir: Path, *, quiet: bool = False, inherit_signals: boo
         if not listening:
             raise RuntimeError("the world process did not start listening "
                                f"(see {run_dir / 'logs' / 'world.err'})")
-        if sup.forkserver is not None and not sup.forkserver.wait_ready(60.0):
-            sup.forkserver = None                   # warm-up failed: start the vehicles one by one
+        if sup.forkserver is not None:
+            warm_deadline = time.monotonic() + WARM_BUDGET_S
+            while (not sup.forkserver.wait_ready(0.5) and sup.forkserver.alive() and not interrupted
+                   and world.proc.poll() is None and time.monotonic() < warm_deadline):
+                pass
+            if not sup.forkserver.wait_ready(0.0):
+                sup.forkserver = None               # warm-up failed: start the vehicles one by one
+        spawned_at = time.monotonic()
         for v in scenario.vehicles:
+            if interrupted or world.proc.poll() is not None:
+                break
             sup.start_vehicle(f"vehicle-{v.id}", [*common, "--id", str(v.id), "--endpoint", endpoint])
         while True:
             if interrupted:
@@ -180,6 +192,8 @@ def launch(scenario, run_dir: Path, *, quiet: bool = False, inherit_signals: boo
                 elif kind == "end":
                     world_end = ev
             sup.poll()
+            if not started and time.monotonic() - spawned_at > join_timeout_s and world.proc.poll() is None:
+                raise RuntimeError(f"the vehicles did not join within {join_timeout_s:.0f} s")
             if not started:
                 # a vehicle that ends before the fleet started is a start-up failure: stop now
                 early = [c for c in sup.children.values() if c.name != "world" and c.returncode is not None]
