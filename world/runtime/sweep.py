@@ -507,8 +507,8 @@ class LocalExecutor:
         self.futures[fut] = task
 
     def running(self) -> int:
-        if self.use_processes:
-            return sum(f.running() for f in self.futures)
+        if self.use_processes:     # a queued call counts as "running" before a process takes it
+            return min(self.jobs, sum(f.running() for f in self.futures))
         return self._started
 
     def pending(self) -> int:
