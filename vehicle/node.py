@@ -26,6 +26,7 @@ from comms.runfolder import RunFolder
 from comms.runlog import LogWriter
 from comms.session import Mail, wait_matching
 from comms.shell import ProcessShell
+from vehicle import kernels
 from vehicle import state as S
 from vehicle.agent import VehicleAgent
 from vehicle.tick import vehicle_tick
@@ -82,6 +83,9 @@ class VehicleNode(ProcessShell):
         pubs = [self.pub_truth, self.pub_ack] + ([self.pub_est] if len(self.sc.ids) > 1 else [])
         if not wait_matching(pubs, self.ready_s):
             raise RuntimeError("world/peers did not subscribe in time")
+        # every compiled kernel loaded (or, cold cache, compiled) before the fleet can start: no
+        # compile in the middle of a tick (a no-op in a child of the warm fork server)
+        kernels.warm_up(self.sc)
         self.token = self.session.liveliness().declare_token(keys.alive("vehicle", self.id))
 
     def on_new_mail(self, mail: Mail) -> None:

@@ -11,6 +11,7 @@ inherit it. ``set_backend`` switches it at run time (tests, benchmarks).
 
 Kernels are ``njit(cache=True)``: the first use on a fresh clone compiles them (a few seconds) and
 writes the machine code to ``__pycache__`` next to this package's sources; later processes load it.
+:func:`warm_up` compiles or loads all of them at once (fork server, vehicle start-up, launcher).
 """
 from __future__ import annotations
 
@@ -39,3 +40,20 @@ def set_backend(name: str) -> str:
         raise ValueError(f"backend must be one of {BACKENDS}, got {name!r}")
     prev, _backend = _backend, name
     return prev
+
+
+def warm_up(scenario=None) -> float:
+    """Compile (cold numba cache) or load (warm cache) every kernel of this package with the
+    argument types a run uses, so no vehicle compiles one in the middle of a run; returns the
+    seconds it took (0 with the numpy backend). ``scenario``: the run's (default: built-in sim1).
+    See ``vehicle/kernels/warm.py``."""
+    global _warm_s
+    if not compiled():
+        return 0.0
+    if _warm_s is None:          # once per process (a forked vehicle inherits its server's warm-up)
+        from vehicle.kernels.warm import run
+        _warm_s = run(scenario)
+    return _warm_s
+
+
+_warm_s: float | None = None

@@ -4,7 +4,8 @@ A vehicle process spends most of its start-up CPU importing numpy, numba and the
 loading the compiled kernels from the numba cache (~0.3 s); sixteen of them on two cores take ~7 s
 before the first tick. The fork server pays that once: it is started by the launcher (a plain
 ``subprocess``, like every other child), imports ``vehicle.node``, runs one tick of a throw-away
-agent of the run's scenario (every kernel is then loaded), and then forks one child per vehicle on
+agent of the run's scenario and ``vehicle.kernels.warm_up`` (every kernel compiled or loaded, with
+the run's argument types), and then forks one child per vehicle on
 request (the parsed scenario of the run's file is inherited too, not parsed again). A child is
 exactly ``python -m vehicle <args>`` from that point on: its own session
 (``setsid``), stdin from /dev/null, stdout/stderr to the run folder's files, its own zenoh session,
@@ -156,7 +157,8 @@ class ForkServer:
         return None
 
     def close(self, timeout_s: float = 5.0) -> None:
-        """No more requests; wait for the server to exit (it does once its children are gone)."""
+        """No more requests; wait for the server to exit (it does once its children are gone), and
+        kill it if it does not (a server still warming up does not read its stdin)."""
         try:
             self.proc.stdin.close()               # type: ignore[union-attr]
         except OSError:
@@ -164,8 +166,16 @@ class ForkServer:
         try:
             self.proc.wait(timeout=timeout_s)
         except subprocess.TimeoutExpired:
-            self.proc.kill()
-            self.proc.wait()
+            self.kill()
+
+    def kill(self) -> None:
+        """SIGKILL the server (not its children: each is in its own session, the Supervisor's)."""
+        if self.proc.poll() is None:
+            try:
+                self.proc.kill()
+            except ProcessLookupError:
+                pass
+        self.proc.wait()
 
 
 # ---------------------------------------------------------------------------------------- server
@@ -206,6 +216,10 @@ def _warm(scenario_path: str) -> None:
     agent = VehicleAgent(sc, sc.ids[0])
     agent.start_tick(list(sc.obstacles), sc.ids)
     agent.advance()
+    # every kernel, not only the ones a lone agent's first tick reaches (peer prediction needs a
+    # peer): a child that compiles one mid-run on a cold cache misses the world's ack deadline
+    from vehicle import kernels
+    kernels.warm_up(sc)
 
 
 def _child(req: dict, started_fd: int) -> None:

@@ -87,6 +87,14 @@ def default_run_dir(scenario, root: Path = Path("runs")) -> Path:
     return p
 
 
+def warm_kernels(scenario) -> float:
+    """Compile (cold numba cache) or load every vehicle kernel in the launcher, once, before exec'd
+    vehicles start: the cache is then written by one process, not by every vehicle at once in the
+    middle of the run (where a compile can outlast the world's ack deadline)."""
+    from vehicle import kernels
+    return kernels.warm_up(scenario)
+
+
 class RunDirInUse(RuntimeError):
     pass
 
@@ -138,7 +146,9 @@ def launch(scenario, run_dir: Path, *, quiet: bool = False, inherit_signals: boo
     world_end: dict | None = None
     started = False
     try:
-        if forkserver_enabled(env):
+        if not forkserver_enabled(env):
+            warm_kernels(scenario)              # before the world starts its join clock
+        else:
             RunFolder(run_dir).make()
             sup.forkserver = ForkServer.start(resolved, env, open(RunFolder(run_dir).stderr("forkserver"), "ab"))
         # with a fork server the vehicles exist only once it is warm (a cold numba cache: it compiles
@@ -167,7 +177,10 @@ def launch(scenario, run_dir: Path, *, quiet: bool = False, inherit_signals: boo
                    and world.proc.poll() is None and time.monotonic() < warm_deadline):
                 pass
             if not sup.forkserver.wait_ready(0.0):
-                sup.forkserver = None               # warm-up failed: start the vehicles one by one
+                sup.forkserver.kill()               # warm-up failed or timed out: never leave it running
+                sup.forkserver = None               # and start the vehicles one by one
+            if sup.forkserver is None and not interrupted and world.proc.poll() is None:
+                warm_kernels(scenario)          # the world's join budget includes WARM_BUDGET_S
         spawned_at = time.monotonic()
         for v in scenario.vehicles:
             if interrupted or world.proc.poll() is not None:
@@ -219,13 +232,15 @@ def launch(scenario, run_dir: Path, *, quiet: bool = False, inherit_signals: boo
     except Exception as exc:
         status["error"] = str(exc) if isinstance(exc, RuntimeError) else f"{type(exc).__name__}: {exc}"
     finally:
-        if progress:
-            progress.done()
-        sup.stop_all()
-        if sup.forkserver is not None:
-            sup.forkserver.close()
-        for s, h in old_handlers.items():
-            signal.signal(s, h)
+        try:
+            if progress:
+                progress.done()
+            sup.stop_all()
+        finally:
+            if sup.forkserver is not None:     # every exit path, a failed launch included
+                sup.forkserver.close()
+            for s, h in old_handlers.items():
+                signal.signal(s, h)
     folder = RunFolder(run_dir)
     record = folder.read_json(folder.record)
     summary = folder.read_json(folder.summary)
