@@ -45,6 +45,7 @@ import itertools
 import math
 import multiprocessing
 import shutil
+import signal
 import socket
 import sys
 import tarfile
@@ -844,10 +845,17 @@ def run_sweep(experiment_path: str | Path, out: str | Path | None = None, jobs: 
     runs_dir = out / "runs"
     runs_dir.mkdir(parents=True, exist_ok=True)
     lock = _lock(out)
+    old_term = None
+    if threading.current_thread() is threading.main_thread():      # SIGTERM stops it like Ctrl-C
+        def on_term(_signum, _frame):
+            raise KeyboardInterrupt
+        old_term = signal.signal(signal.SIGTERM, on_term)
     try:
         return _sweep(exp, specs, out, runs_dir, jobs, runner_name, custom, cluster, ship, stream,
                       progress_every_s)
     finally:
+        if old_term is not None:
+            signal.signal(signal.SIGTERM, old_term)
         lock.close()
 
 
