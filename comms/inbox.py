@@ -52,7 +52,7 @@ class Inbox:
             return None
         expect, id_field = _FAMILY[fam]
         try:
-            msg = decode(payload, self.secret, expect=expect)
+            msg = decode(payload, self.secret, expect=expect)  # type: ignore[arg-type]
         except MessageError as exc:
             self.dropped[exc.reason] += 1
             return None

@@ -261,7 +261,7 @@ class VehicleAgent:
                                self.sc.guidance, rotor_state=self.rotor_state)
         self.rotor_state = parts.rotor_state
         cmd = condition(f, xh[S.U], xh[S.PSI], xh[S.R], self.sc.guidance)
-        self.cmd = cmd                        # this sample's command (for an intent block)
+        self.cmd = cmd  # type: ignore[assignment]  # this sample's command (for an intent block)
         u_act, self.ctrl = autopilot(xh, cmd, self.depth_c, self.ctrl, self.sc.control, self.plant)
         self.u_act = np.asarray(u_act, float)
 
@@ -276,7 +276,7 @@ class VehicleAgent:
                 self.schedule.mark(t)
                 self.seq += 1
                 cov = self._own_cov(xh)
-                msg = Estimate(sender=self.id, seq=self.seq, t=t, pos=tuple(float(v) for v in xh[S.X:S.PHI]),  # type: ignore[arg-type]
+                msg = Estimate(sender=self.id, seq=self.seq, t=t, pos=tuple(float(v) for v in xh[S.X:S.PHI]),  # type: ignore[arg-type,assignment]
                                vel=(float(vel[0]), float(vel[1])), heading=float(wrap_angle(xh[S.PSI])),
                                speed=float(xh[S.U]), cov=tuple(float(v) for v in cov.ravel()),
                                tx_pos=(float(self.x[S.X]), float(self.x[S.Y])))
@@ -302,7 +302,7 @@ class VehicleAgent:
         self.ukf.predict(self.u_act)
         self.k_sample += 1
         self.t = self.k_sample * self.T
-        return msg
+        return msg  # type: ignore[return-value]
 
     def want_send(self, t: float) -> str | None:
         """Medium access, once per sample: the kind of frame to send now, or None. Broadcast (today's
@@ -347,7 +347,7 @@ class VehicleAgent:
             if kind != "report":
                 raise ValueError(f"a {kind!r} frame needs its payload")
             data = self.report_payload(t, xh, vel)
-        air = self.modem.transmit(t, len(data))
+        air = self.modem.transmit(t, len(data))  # type: ignore[union-attr]
         self.counts["tx"] += 1
         self.log("tx", t=t, seq=self.seq, frame=kind, nbytes=len(data), airtime=air)
         return Frame(sender=self.id, seq=self.seq, t=t, kind=kind, payload=data,
