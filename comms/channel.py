@@ -44,6 +44,23 @@ class ChannelParams:
     jitter_s: float = param(0.2, "s", "design", "uniform extra delay in [0, jitter_s]")
     range_m: float = param(1500.0, "m", "design", "messages beyond this distance are dropped")
     min_interval_s: float = param(4.0, "s", "design", "per-sender minimum interval between estimate broadcasts")
+    # --- medium access (comms/acoustic/mac.py, issue 12 part B) ---
+    mac: str = param("broadcast", "-", "issue 12; chapter sec. 7.1 (c)",
+                     "'broadcast' (periodic, min_interval_s), 'tdma', 'poll' or 'event' (see mac.py)")
+    sound_speed_mps: float = param(1500.0, "m/s", "ns-3 UAN, UnetStack, muNet (ACOUSTIC-NOTES)",
+                                   "speed of sound; TDMA slots budget max range / c")
+    tdma_guard_s: float = param(0.3, "s", "DESERT sea-trial script, EvoLogics, 12 s frame of 4 slots "
+                                "(ACOUSTIC-NOTES)", "guard time at the end of each TDMA slot (>= T)")
+    tdma_max_range_m: float = param(300.0, "m", "ACOUSTIC-NOTES worked example (4 vehicles ~300 m apart)",
+                                    "largest sender-receiver distance a TDMA slot budgets propagation for")
+    poll_sigma_m: float = param(3.0, "m", "design choice (0.1 f, f = 30 m)",
+                                "poll: request a report when a peer belief's position sigma "
+                                "(sqrt trace of its 2x2 covariance) exceeds this")
+    event_threshold_m: float = param(2.0, "m", "design choice",
+                                     "event: report when the peers' prediction of this vehicle is "
+                                     "further than this from its own estimate")
+    event_max_silence_s: float = param(30.0, "s", "design choice (half of peers.silence_s)",
+                                       "event: report at least this often")
 
     def __post_init__(self) -> None:
         for name in ("loss_prob", "burst_length", "delay_s", "jitter_s", "range_m", "min_interval_s"):
@@ -64,6 +81,16 @@ class ChannelParams:
                 raise ValueError(f"{name} must be >= 0, got {getattr(self, name)!r}")
         if self.range_m <= 0.0:
             raise ValueError(f"range_m must be > 0, got {self.range_m!r}")
+        from comms.acoustic.mac import MACS
+        if self.mac not in MACS:
+            raise ValueError(f"mac must be one of {list(MACS)}, got {self.mac!r}")
+        for name in ("sound_speed_mps", "tdma_guard_s", "tdma_max_range_m", "poll_sigma_m",
+                     "event_threshold_m", "event_max_silence_s"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                raise ValueError(f"{name} must be a finite number, got {v!r}")
+            if v < 0 or (v == 0 and name != "tdma_guard_s"):
+                raise ValueError(f"{name} must be > 0, got {v!r}")
 
     @property
     def gilbert_elliott(self) -> bool:
