@@ -1,15 +1,35 @@
 """A vehicle's beliefs about its peers: the peer table.
 
-Each belief is a constant-velocity estimate of the peer's horizontal state ``[x, y, vx, vy]`` (NED,
-over ground) with its 4x4 covariance, valid at time ``t``. It is replaced by each newer estimate the
-peer broadcasts (predicted forward from the message's time to the time of reception), predicted
-forward between messages with a white-noise-acceleration model, so its covariance grows, and dropped
-after ``silence_s`` without news. Pure: state in, state out; the time is always passed in.
+Each belief is an estimate of the peer's horizontal state ``[x, y, vx, vy]`` (NED, over ground) with
+its 4x4 covariance, valid at time ``t``. It is replaced by each newer report the peer broadcasts
+(predicted forward from the report's time to the time of reception), predicted forward between
+reports, so its covariance grows, and dropped after ``silence_s`` without news. Pure: state in,
+state out; the time is always passed in.
+
+Predictors (``[peers] predictor``):
+
+``cv``
+    constant velocity with white-noise acceleration (density ``accel_noise``); today's model.
+``intent``
+    the report carries the sender's conditioned command (:class:`Intent`: u_c, psi_c, r_c and
+    whether it is parking, sec. 5.4) and the peer is predicted with the command kinematics the
+    vehicle follows, holding that command: its speed goes from the reported u towards u_c (0 when
+    parking) at the envelope's udot_max, its heading from the reported psi towards psi_c at the rate
+    |r_c| (capped at r_max); the position integrates u (cos psi, sin psi) in closed form
+    (:func:`intent_track`). The velocity is not extrapolated past ``max_prediction_s`` (as for cv).
+    Covariance: the cv propagation ``F P0 F^T + Q(tau)`` with its own density
+    ``intent_accel_noise`` (the command removes the drift of a constant velocity, not the noise).
+    A report without an intent block is predicted with cv.
+The intent mean and covariance are a pure function of (report, t - t_source), so a sender can run
+on itself exactly the prediction its peers hold of it (the ``event`` MAC).
 """
 from __future__ import annotations
 
+import cmath
 import dataclasses
+import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -24,14 +44,44 @@ class PeerParams:
                              "a peer not heard from for this long is dropped from the table")
     max_prediction_s: float = param(30.0, "s", "design choice",
                                     "velocity is not extrapolated further than this past the last message")
+    predictor: str = param("cv", "-", "issue 12",
+                           "'cv' (constant velocity) or 'intent' (the sender's command, see peers.py)")
+    intent_accel_noise: float = param(0.02, "m/s^2/sqrt(Hz)", "design choice (tuned for NEES, README)",
+                                      "white-noise acceleration density of the intent predictor's covariance")
 
     def __post_init__(self) -> None:
+        if self.predictor not in PREDICTORS:
+            raise ValueError(f"predictor must be one of {list(PREDICTORS)}, got {self.predictor!r}")
+        if not self.intent_accel_noise >= 0:
+            raise ValueError("intent_accel_noise must be >= 0")
         if not self.accel_noise >= 0:
             raise ValueError("accel_noise must be >= 0")
         if not self.silence_s > 0:
             raise ValueError("silence_s must be > 0")
         if not self.max_prediction_s >= 0:
             raise ValueError("max_prediction_s must be >= 0")
+
+
+PREDICTORS = ("cv", "intent")
+
+
+class Intent(NamedTuple):
+    """The sender's conditioned command at the time of its report (sec. 5.4), plus the report's
+    own speed and heading (the start of the predicted track)."""
+
+    u_c: float         # commanded speed (m/s)
+    psi_c: float       # commanded heading (rad)
+    r_c: float         # commanded heading rate (rad/s)
+    parking: bool      # the vehicle is parking: it brakes to rest and holds no lateral demand
+    speed: float       # reported surge speed u (m/s)
+    heading: float     # reported heading psi (rad)
+
+
+class Limits(NamedTuple):
+    """The command envelope the intent kinematics respect (GuidanceParams udot_max, r_max)."""
+
+    udot_max: float    # m/s^2
+    r_max: float       # rad/s
 
 
 @dataclass(frozen=True)
@@ -45,6 +95,9 @@ class PeerBelief:
     t_source: float       # sim time of the peer's own estimate this belief comes from (s)
     t_heard: float        # sim time the last message arrived (s)
     seq: int              # sequence number of that message
+    intent: Intent | None = None      # intent predictor: the command of the report
+    state0: np.ndarray | None = None  # intent predictor: the report's [x, y, vx, vy] and covariance
+    cov0: np.ndarray | None = None
 
     @property
     def position(self) -> np.ndarray:
@@ -60,11 +113,72 @@ def _cv_matrices(dt: float, q: float) -> tuple[np.ndarray, np.ndarray]:
     return F, Q
 
 
-def predict(belief: PeerBelief, t: float, params: PeerParams) -> PeerBelief:
-    """The belief predicted forward to time ``t`` (no-op for ``t <= belief.t``)."""
+def _wrap(a: float) -> float:
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def _segment(u0: float, a: float, psi0: float, w: float, d: float) -> complex:
+    """Displacement x + i y of int_0^d (u0 + a s) exp(i (psi0 + w s)) ds (closed form)."""
+    if d <= 0.0:
+        return 0j
+    if abs(w * d) < 1e-6:   # straight: Taylor to first order in w (error ~ w^2 d^3 u / 6)
+        return cmath.exp(1j * psi0) * complex(u0 * d + 0.5 * a * d * d, w * (0.5 * u0 * d * d + a * d ** 3 / 3.0))
+    e = cmath.exp(1j * w * d)
+    return cmath.exp(1j * psi0) * (((u0 + a * d) * e - u0) / (1j * w) + a * (e - 1.0) / (w * w))
+
+
+def intent_track(intent: Intent, tau: float, limits: Limits) -> tuple[complex, float, float]:
+    """Displacement (x + i y, m), speed (m/s) and heading (rad) after ``tau`` s of holding the command.
+
+    Speed: from ``intent.speed`` towards u_c (0 when parking) at udot_max. Heading: from
+    ``intent.heading`` towards psi_c at |r_c| (at most r_max; r_max when r_c is ~0 and only a
+    rounding offset is left). Pieces of constant acceleration and turn rate, integrated exactly."""
+    u0 = max(float(intent.speed), 0.0)
+    u_t = 0.0 if intent.parking else max(float(intent.u_c), 0.0)
+    du = u_t - u0
+    a = math.copysign(limits.udot_max, du) if du != 0.0 and limits.udot_max > 0 else 0.0
+    tau_u = abs(du) / limits.udot_max if a != 0.0 else 0.0
+    dpsi = _wrap(float(intent.psi_c) - float(intent.heading))
+    rate = min(abs(float(intent.r_c)), limits.r_max)
+    if rate < 1e-6:
+        rate = limits.r_max
+    w = math.copysign(rate, dpsi) if dpsi != 0.0 and rate > 0 else 0.0
+    tau_h = abs(dpsi) / rate if w != 0.0 else 0.0
+    tau = max(float(tau), 0.0)
+    cuts = sorted({0.0, min(tau_u, tau), min(tau_h, tau), tau})
+    z = 0j
+    for s0, s1 in zip(cuts[:-1], cuts[1:]):
+        u_s = u0 + a * min(s0, tau_u)                      # speed at the piece's start
+        psi_s = float(intent.heading) + w * min(s0, tau_h)
+        z += _segment(u_s, a if s0 < tau_u else 0.0, psi_s, w if s0 < tau_h else 0.0, s1 - s0)
+    u_end = u0 + a * min(tau, tau_u)
+    psi_end = float(intent.heading) + w * min(tau, tau_h)
+    return z, u_end, psi_end
+
+
+def _predict_intent(belief: PeerBelief, t: float, params: PeerParams, limits: Limits) -> PeerBelief:
+    tau = t - belief.t_source
+    moving = max(0.0, min(tau, params.max_prediction_s))
+    z, u, psi = intent_track(belief.intent, moving, limits)
+    s0 = belief.state0
+    state = np.array([s0[0] + z.real, s0[1] + z.imag, u * math.cos(psi), u * math.sin(psi)])
+    F, _ = _cv_matrices(moving, 0.0)
+    _, Q = _cv_matrices(tau, params.intent_accel_noise)
+    cov = F @ belief.cov0 @ F.T + Q
+    cov = 0.5 * (cov + cov.T)
+    return dataclasses.replace(belief, t=t, state=state, cov=cov)
+
+
+def predict(belief: PeerBelief, t: float, params: PeerParams, limits: Limits | None = None) -> PeerBelief:
+    """The belief predicted forward to time ``t`` (no-op for ``t <= belief.t``). Intent beliefs
+    (``belief.intent`` set) need the envelope ``limits`` and are computed from the report itself."""
     dt = t - belief.t
     if dt <= 0:
         return belief
+    if belief.intent is not None:
+        if limits is None:
+            raise ValueError("an intent belief needs the command envelope (limits)")
+        return _predict_intent(belief, t, params, limits)
     # stop extrapolating the velocity long after the source estimate: position is then held
     moving = max(0.0, min(t, belief.t_source + params.max_prediction_s) - belief.t)
     F, _ = _cv_matrices(moving, 0.0)
@@ -78,24 +192,40 @@ def predict(belief: PeerBelief, t: float, params: PeerParams) -> PeerBelief:
 class PeerTable:
     """Beliefs about every peer heard from, keyed by peer id."""
 
-    def __init__(self, own_id: int, params: PeerParams) -> None:
+    def __init__(self, own_id: int, params: PeerParams, limits: Limits | None = None) -> None:
+        if params.predictor == "intent" and limits is None:
+            raise ValueError("the intent predictor needs the command envelope (limits)")
         self.own_id = own_id
         self.params = params
+        self.limits = limits
         self.beliefs: dict[int, PeerBelief] = {}
         self.dropped: list[tuple[float, int]] = []   # (time, peer) of silence drops
 
+    def belief_from_report(self, *, peer: int, seq: int, t_source: float, state: np.ndarray,
+                           cov: np.ndarray, t_now: float, intent: Intent | None = None) -> PeerBelief:
+        """The belief a report creates, valid at its own time ``t_source`` (not yet predicted)."""
+        state = np.asarray(state, float).copy()
+        cov = np.asarray(cov, float).copy()
+        use = intent if self.params.predictor == "intent" else None
+        return PeerBelief(peer=peer, t=t_source, state=state, cov=cov, t_source=t_source, t_heard=t_now,
+                          seq=seq, intent=use, state0=state if use is not None else None,
+                          cov0=cov if use is not None else None)
+
+    def predict(self, belief: PeerBelief, t: float) -> PeerBelief:
+        return predict(belief, t, self.params, self.limits)
+
     def receive(self, *, peer: int, seq: int, t_source: float, state: np.ndarray, cov: np.ndarray,
-                t_now: float) -> bool:
-        """Take in a peer's broadcast estimate received at ``t_now``. Returns False if it is stale."""
+                t_now: float, intent: Intent | None = None) -> bool:
+        """Take in a peer's broadcast report received at ``t_now``. Returns False if it is stale.
+        ``intent`` is used when the table's predictor is ``intent``."""
         if peer == self.own_id:
             return False
         old = self.beliefs.get(peer)
         if old is not None and t_source <= old.t_source:
             return False   # out-of-order or duplicate: keep the newer belief
-        belief = PeerBelief(peer=peer, t=t_source, state=np.asarray(state, float).copy(),
-                            cov=np.asarray(cov, float).copy(), t_source=t_source, t_heard=t_now,
-                            seq=seq)
-        self.beliefs[peer] = predict(belief, t_now, self.params)
+        belief = self.belief_from_report(peer=peer, seq=seq, t_source=t_source, state=state, cov=cov,
+                                         t_now=t_now, intent=intent)
+        self.beliefs[peer] = self.predict(belief, t_now)
         return True
 
     def advance(self, t: float) -> None:
@@ -106,7 +236,7 @@ class PeerTable:
                 del self.beliefs[peer]
                 self.dropped.append((t, peer))
             else:
-                self.beliefs[peer] = predict(b, t, self.params)
+                self.beliefs[peer] = self.predict(b, t)
 
     def forget(self, peer: int) -> None:
         self.beliefs.pop(peer, None)
@@ -119,3 +249,8 @@ class PeerTable:
         if not self.beliefs:
             return np.zeros((0, 2))
         return np.array([self.beliefs[p].state[:2] for p in self.ids()])
+
+    def sigma(self, peer: int) -> float:
+        """Position sigma (m, sqrt of the trace of the 2x2 position covariance); inf if unknown."""
+        b = self.beliefs.get(peer)
+        return math.inf if b is None else math.sqrt(max(float(b.cov[0, 0] + b.cov[1, 1]), 0.0))
