@@ -156,6 +156,18 @@ class _Cov4:
 
 
 @dataclasses.dataclass(frozen=True)
+class _VecOrEmpty:
+    """Either no element or exactly ``n`` floats (an optional block)."""
+    n: int
+
+    def __call__(self, v: Any, name: str, strict: bool) -> tuple[float, ...]:
+        items = _seq(v, name, strict)
+        if len(items) not in (0, self.n):
+            raise MessageError("schema", f"{name} must have 0 or {self.n} elements, got {len(items)}")
+        return tuple(_float(x, f"{name}[{i}]", strict) for i, x in enumerate(items))
+
+
+@dataclasses.dataclass(frozen=True)
 class _IntTuple:
     max_len: int
     lo: int
@@ -308,9 +320,12 @@ class Estimate(Message):
     speed: float                   # m/s
     cov: tuple[float, ...]         # row-major 4x4 covariance of [x, y, vx, vy]
     tx_pos: tuple[float, float]    # sender's true (x, y) at transmission (channel model only)
+    intent: tuple[float, ...] = ()  # () or (u_c m/s, psi_c rad, r_c rad/s, parking 0/1): the command
+    poll: int = -1                 # -1: an own-state report; else a poll request to vehicle `poll`
     SPEC: ClassVar[dict[str, Any]] = {
         "sender": VID, "seq": _Int(1, MAX_COUNT), "t": TIME, "pos": _Vec(3), "vel": _Vec(2),
         "heading": FLOAT, "speed": FLOAT, "cov": _Cov4(), "tx_pos": _Vec(2),
+        "intent": _VecOrEmpty(4), "poll": _Int(-1, MAX_VID),
     }
 
     def cov_matrix(self) -> np.ndarray:

@@ -10,8 +10,11 @@ Per sample of period T (all in simulation time):
   1. deliver channel-delayed peer messages that have arrived; predict peer beliefs to t
   2. measure the true state (+ Gauss-Markov noise, NaN on faults); SP-UKF update
   3. guidance on the estimate: force (eq. 2), conditioning (Table 3) -> command c
-  4. autopilot (eqs. 41-45) -> actuators; broadcast an estimate if the modem is free
+  4. autopilot (eqs. 41-45) -> actuators; ask the MAC (comms/acoustic/mac.py) whether to transmit
+     now, and what: an own-state report (with the conditioned command as intent when the peers
+     predict from intent) or a poll request to one peer
   5. plant RK4 over T with process noise; SP-UKF predict with the same actuator values
+A delivered report goes to the peer table, a delivered poll request to the MAC.
 """
 from __future__ import annotations
 
@@ -21,7 +24,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from comms.channel import Link, SendSchedule
+from comms.acoustic.mac import make_mac
+from comms.channel import Link
 from comms.messages import Estimate
 from config.seeding import rng
 from vehicle import state as S
@@ -32,7 +36,7 @@ from vehicle.guidance.conditioning import condition
 from vehicle.guidance.field import total_force
 from vehicle.integrator import rk4_step
 from vehicle.noise import GaussMarkovBank, ProcessNoise
-from vehicle.peers import PeerTable
+from vehicle.peers import Intent, Limits, PeerTable
 from vehicle.sensors import measure
 
 
@@ -53,6 +57,29 @@ def ground_velocity(x: np.ndarray) -> np.ndarray:
 
 def _wrap(a: float) -> float:
     return (a + math.pi) % (2 * math.pi) - math.pi
+
+
+def intent_of(cmd, parking_now: bool) -> tuple[float, float, float, float]:
+    """The intent block of a report: (u_c, psi_c, r_c, parking 0/1)."""
+    return (float(cmd.u_c), float(_wrap(cmd.psi_c)), float(cmd.r_c), 1.0 if parking_now else 0.0)
+
+
+class _MacInputs:
+    """What the MAC may ask the vehicle at a transmit opportunity (lazily)."""
+
+    def __init__(self, agent: "VehicleAgent", pos: np.ndarray) -> None:
+        self.agent, self.pos = agent, pos
+
+    def drift_m(self, t: float) -> float:
+        b = self.agent.self_belief
+        if b is None:
+            return math.inf
+        p = self.agent.peers.predict(b, t).state[:2]
+        return float(math.hypot(p[0] - self.pos[0], p[1] - self.pos[1]))
+
+    def peer_sigmas(self, t: float) -> dict[int, float]:
+        a = self.agent
+        return {p: a.peers.sigma(p) for p in a.alive if p != a.id}
 
 
 @dataclass
@@ -91,9 +118,13 @@ class VehicleAgent:
                 self.noise.force_fault(f.channel_indices, f.start_s, f.start_s + f.duration_s)
         self.proc = ProcessNoise(scenario.process_noise, rng(seed, "vehicle", vid, "process"), self.T)
         self.ukf = SPUKF(scenario.estimator, self.plant, self.x.copy(), dt=self.T)
-        self.peers = PeerTable(vid, scenario.peers)
+        g = scenario.guidance
+        self.peers = PeerTable(vid, scenario.peers, limits=Limits(udot_max=g.udot_max, r_max=g.r_max))
         self.links = {j: Link(scenario.channel, seed, j, vid) for j in scenario.ids if j != vid}
-        self.schedule = SendSchedule(scenario.channel.min_interval_s)
+        self.send_intent = scenario.peers.predictor == "intent"
+        self.mac = make_mac(scenario.channel, scenario.ids, vid, self.T, self.report_airtime_s())
+        self.alive: list[int] = list(scenario.ids)
+        self.self_belief = None      # what the peers hold of this vehicle from its last report
         self.ctrl = ControllerState()
         self.u_act = np.zeros(S.N_INPUTS)
         self.obstacles: list = []
@@ -104,7 +135,7 @@ class VehicleAgent:
         self.seq = 0
         self.pending: list[Delivery] = []
         self.counts = {"rx": 0, "rx_delivered": 0, "rx_loss": 0, "rx_burst": 0, "rx_range": 0,
-                       "rx_stale": 0, "tx": 0}
+                       "rx_stale": 0, "rx_poll": 0, "tx": 0, "tx_report": 0, "tx_poll": 0}
         self.log("start", vehicle=vid, x=self.x, t=self.t, samples_per_tick=self.samples_per_tick)
 
     # -- inputs from the shell ---------------------------------------------------------------
@@ -116,6 +147,7 @@ class VehicleAgent:
         """Begin a world tick: take the sensed obstacles and forget peers the world no longer lists
         as alive. Both runners call this, so they cannot diverge on it."""
         self.sense(obstacles)
+        self.alive = sorted(alive)
         for peer in self.peers.ids():
             if peer not in alive:
                 self.forget_peer(peer)
@@ -135,6 +167,10 @@ class VehicleAgent:
                  t_arrive=d.t_arrive, reason=d.reason)
         if d.delivered:
             heapq.heappush(self.pending, Delivery(d.t_arrive, msg.sender, msg.seq, msg))
+
+    def report_airtime_s(self) -> float:
+        """Airtime (s) of the largest frame a TDMA slot must hold (0 for the ideal modem)."""
+        return 0.0
 
     def forget_peer(self, peer: int) -> None:
         """The world reports ``peer`` dead: drop its belief and anything still in flight from it."""
@@ -156,11 +192,7 @@ class VehicleAgent:
         t = self.t
         while self.pending and self.pending[0].t_arrive <= t + 1e-9:
             d = heapq.heappop(self.pending)
-            m = d.msg
-            cov = np.asarray(m.cov, float).reshape(4, 4)
-            state = np.array([m.pos[0], m.pos[1], m.vel[0], m.vel[1]], float)
-            if not self.peers.receive(peer=m.sender, seq=m.seq, t_source=m.t, state=state, cov=cov, t_now=t):
-                self.counts["rx_stale"] += 1
+            self._deliver(d.msg, t)
         self.peers.advance(t)
 
         noise = self.noise.sample(t)
@@ -177,8 +209,8 @@ class VehicleAgent:
         self.u_act = np.asarray(u_act, float)
 
         msg = None
-        if self.schedule.due(t):
-            self.schedule.mark(t)
+        send = self.mac.want_send(t, _MacInputs(self, pos))
+        if send is not None:
             self.seq += 1
             P = self.ukf.P
             idx = [S.X, S.Y]
@@ -190,18 +222,29 @@ class VehicleAgent:
             jdx = [S.U, S.V, S.PSI]
             cov[2:, 2:] = J @ P[np.ix_(jdx, jdx)] @ J.T
             cov = 0.5 * (cov + cov.T)
+            intent = ()
+            if send.kind == "report" and self.send_intent:
+                intent = intent_of(cmd, self._parking(f, xh))
             msg = Estimate(sender=self.id, seq=self.seq, t=t, pos=tuple(float(v) for v in xh[S.X:S.PHI]),
                            vel=(float(vel[0]), float(vel[1])), heading=float(_wrap(xh[S.PSI])),
                            speed=float(xh[S.U]), cov=tuple(float(v) for v in cov.ravel()),
-                           tx_pos=(float(self.x[S.X]), float(self.x[S.Y])))
+                           tx_pos=(float(self.x[S.X]), float(self.x[S.Y])), intent=intent,
+                           poll=-1 if send.kind == "report" else int(send.target))
             self.counts["tx"] += 1
-            self.log("tx", t=t, seq=self.seq)
+            self.counts["tx_" + send.kind] += 1
+            if send.kind == "report":
+                self.self_belief = self._belief_of(msg, t)
+                self.log("tx", t=t, seq=self.seq, frame="report")
+            else:
+                self.log("tx", t=t, seq=self.seq, frame="poll", target=int(send.target))
 
         if self.k_sample % self.sc.logging.step_every == 0:
             self.log("step", t=t, x=self.x, xhat=xh, Pdiag=np.diag(self.ukf.P), y=y, u=self.u_act,
                      cmd=(cmd.udot_c, cmd.u_c, cmd.r_c, cmd.psi_c), force=f,
                      peers=self.peers.ids(), peer_pos=self.peers.positions(),
                      peer_var=[float(np.trace(self.peers.beliefs[p].cov[:2, :2])) for p in self.peers.ids()],
+                     peer_cov=[(float(c[0, 0]), float(c[0, 1]), float(c[1, 1]))
+                               for c in (self.peers.beliefs[p].cov for p in self.peers.ids())],
                      peer_age=[t - self.peers.beliefs[p].t_source for p in self.peers.ids()],
                      used=getattr(report, "used", None), gated=getattr(report, "gated", None),
                      nobs=len(self.obstacles))
@@ -213,6 +256,44 @@ class VehicleAgent:
         self.k_sample += 1
         self.t = self.k_sample * self.T
         return msg
+
+    # -- frames ------------------------------------------------------------------------------
+    def _parking(self, f, xh) -> bool:
+        """Whether the conditioning parks the vehicle (``conditioning.park``'s test, in its frame)."""
+        g = self.sc.guidance
+        if g.park_force <= 0:
+            return False
+        u = max(float(xh[S.U]), 0.0)
+        c, s_ = math.cos(xh[S.PSI]), math.sin(xh[S.PSI])
+        f_par, f_perp = f[0] * c + f[1] * s_, -f[0] * s_ + f[1] * c
+        threshold = g.park_force * g.unpark_factor if u < g.rest_speed else g.park_force
+        return bool(math.hypot(f_par + g.damping * u, f_perp) < threshold)
+
+    def _report_values(self, m: Estimate):
+        """(state [x, y, vx, vy], cov 4x4, intent or None) of a report as its receivers get it."""
+        cov = np.asarray(m.cov, float).reshape(4, 4)
+        state = np.array([m.pos[0], m.pos[1], m.vel[0], m.vel[1]], float)
+        intent = None
+        if m.intent:
+            u_c, psi_c, r_c, park = m.intent
+            intent = Intent(u_c=u_c, psi_c=psi_c, r_c=r_c, parking=park >= 0.5, speed=m.speed, heading=m.heading)
+        return state, cov, intent
+
+    def _belief_of(self, m: Estimate, t_now: float):
+        state, cov, intent = self._report_values(m)
+        return self.peers.belief_from_report(peer=m.sender, seq=m.seq, t_source=m.t, state=state, cov=cov,
+                                            t_now=t_now, intent=intent)
+
+    def _deliver(self, m: Estimate, t: float) -> None:
+        """A frame reached this vehicle at ``t``: a poll request goes to the MAC, a report to the peers."""
+        if m.poll >= 0:
+            self.counts["rx_poll"] += 1
+            self.mac.on_poll(t, m.sender, m.poll)
+            return
+        state, cov, intent = self._report_values(m)
+        if not self.peers.receive(peer=m.sender, seq=m.seq, t_source=m.t, state=state, cov=cov, t_now=t,
+                                  intent=intent):
+            self.counts["rx_stale"] += 1
 
     # -- outputs to the shell ---------------------------------------------------------------
     @property
@@ -232,4 +313,5 @@ class VehicleAgent:
     def finish(self) -> None:
         self.log("end", t=self.t, x=self.x, counts=self.counts,
                  ukf_counts=dict(getattr(self.ukf, "counts", {})),
-                 peers_dropped=self.peers.dropped)
+                 peers_dropped=self.peers.dropped, mac=self.mac.name, mac_sent=dict(self.mac.sent),
+                 mac_triggers=dict(getattr(self.mac, "triggers", {})))
