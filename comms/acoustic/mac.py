@@ -49,9 +49,8 @@ from collections import Counter
 from collections.abc import Mapping, Sequence
 from typing import NamedTuple, Protocol
 
-from comms.channel import SendSchedule
+from comms.channel import MACS, SendSchedule  # MACS: the one list, next to ChannelParams
 
-MACS = ("broadcast", "tdma", "poll", "event")
 FRAME_KINDS = ("report", "poll")
 _EPS_T = 1e-9      # tolerance on comparisons of sums of float time steps (s, relative to max(1, t))
 
