@@ -25,6 +25,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from comms.acoustic.mac import make_mac
+from comms.acoustic.modems import preset
+from comms.acoustic.payload import frame_bytes
 from comms.channel import Link
 from comms.messages import Estimate
 from config.seeding import rng
@@ -169,8 +171,9 @@ class VehicleAgent:
             heapq.heappush(self.pending, Delivery(d.t_arrive, msg.sender, msg.seq, msg))
 
     def report_airtime_s(self) -> float:
-        """Airtime (s) of the largest frame a TDMA slot must hold (0 for the ideal modem)."""
-        return 0.0
+        """Airtime (s) of the largest frame a TDMA slot must hold: the report (with its intent block
+        when the peers predict from intent) on this scenario's modem (0 for the ideal modem)."""
+        return preset(self.sc.channel.modem).airtime_s(frame_bytes("report", intent=self.send_intent))
 
     def forget_peer(self, peer: int) -> None:
         """The world reports ``peer`` dead: drop its belief and anything still in flight from it."""

@@ -319,6 +319,22 @@ def link_stats(rx_rows: list[dict]) -> dict:
             "reasons": dict(sorted(reasons.items()))}
 
 
+def frame_rates(logs: RunLogs, t_end: float) -> dict:
+    """Frames each vehicle put on the water (``tx`` records; ``frame`` = report / poll, reports when
+    absent), per vehicle-minute of simulated time."""
+    n_v = len(logs.vehicles)
+    kinds: Counter = Counter()
+    for pl in logs.vehicles.values():
+        for r in pl.by_kind.get("tx", []):
+            kinds[str(r.get("frame") or "report")] += 1
+    vm = n_v * t_end / 60.0
+    rate = (lambda n: float(n) / vm) if vm > 0 else (lambda n: None)
+    return {"frames": sum(kinds.values()), "by_kind": dict(sorted(kinds.items())),
+            "per_vehicle_min": rate(sum(kinds.values())),
+            "reports_per_vehicle_min": rate(kinds.get("report", 0)),
+            "polls_per_vehicle_min": rate(kinds.get("poll", 0))}
+
+
 @dataclass
 class PeerSamples:
     """Flattened peer-belief samples of one observer: one row per (sample, believed peer)."""
@@ -328,6 +344,7 @@ class PeerSamples:
     err: np.ndarray        # |believed - true| (m)
     age: np.ndarray        # age of information (s)
     sigma: np.ndarray      # sqrt(trace of the believed position covariance) (m)
+    nees: np.ndarray | None = None   # e^T P^-1 e of the position (2 dof); NaN without a covariance
 
 
 def peer_samples(obs: VehicleSeries, series: dict[int, VehicleSeries], truth: Truth) -> PeerSamples:
@@ -336,7 +353,7 @@ def peer_samples(obs: VehicleSeries, series: dict[int, VehicleSeries], truth: Tr
     total = int(counts.sum())
     if total == 0:
         z = np.zeros(0)
-        return PeerSamples(z, z.astype(int), z, z, z)
+        return PeerSamples(z, z.astype(int), z, z, z, z)
     t = np.repeat(obs.t, counts)
     peer = np.fromiter(chain.from_iterable(r.get("peers") or () for r in rows), int, total)
     pos = np.asarray(list(chain.from_iterable(r.get("peer_pos") or () for r in rows)), float)
@@ -364,7 +381,53 @@ def peer_samples(obs: VehicleSeries, series: dict[int, VehicleSeries], truth: Tr
         est[~inside] = np.nan
         true[m] = est
     err = np.linalg.norm(pos - true, axis=1)
-    return PeerSamples(t=t, peer=peer, err=err, age=age, sigma=np.sqrt(np.maximum(var, 0.0)))
+    cov = np.asarray(list(chain.from_iterable(r.get("peer_cov") or [(np.nan,) * 3] * c
+                                              for r, c in zip(rows, counts))), float).reshape(total, 3)
+    return PeerSamples(t=t, peer=peer, err=err, age=age, sigma=np.sqrt(np.maximum(var, 0.0)),
+                       nees=position_nees(pos - true, cov))
+
+
+NEES_DOF = 2                 # the position of a peer belief (x, y)
+NEES_BAND = 0.95             # two-sided probability of the consistency band
+
+
+def position_nees(e: np.ndarray, cov3: np.ndarray) -> np.ndarray:
+    """``e^T P^-1 e`` for errors ``e`` (n, 2) and covariances given as (Pxx, Pxy, Pyy) rows (n, 3);
+    NaN where P is missing or not positive definite."""
+    a, b, c = cov3[:, 0], cov3[:, 1], cov3[:, 2]
+    det = a * c - b * b
+    ok = np.isfinite(det) & (det > 0) & (a > 0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        q = (c * e[:, 0] ** 2 - 2 * b * e[:, 0] * e[:, 1] + a * e[:, 1] ** 2) / det
+    return np.where(ok & np.isfinite(q), q, np.nan)
+
+
+def nees_consistency(t: np.ndarray, nees: np.ndarray) -> dict:
+    """Consistency of peer beliefs (Bar-Shalom's NEES test, 2 dof):
+
+    - ``mean``: mean NEES over every (observer, peer, sample) (2 for a consistent belief);
+    - ``sample_in_band_frac``: fraction of samples whose NEES lies in the two-sided 95 % chi2(2) band;
+    - ``step_in_band_frac``: at each sample time the NEES averaged over the M beliefs held then,
+      inside the 95 % band of chi2(2M)/M, as a fraction of sample times (the issue's target:
+      >= 0.8);
+    - ``step_above_frac`` / ``step_below_frac``: over- / under-confident sample times."""
+    from scipy.stats import chi2
+    ok = np.isfinite(nees)
+    out = {"samples": int(ok.sum()), "mean": _nanmean(nees), "sample_in_band_frac": None,
+           "step_in_band_frac": None, "step_above_frac": None, "step_below_frac": None, "steps": 0}
+    if not ok.any():
+        return out
+    lo1, hi1 = chi2.ppf([(1 - NEES_BAND) / 2, (1 + NEES_BAND) / 2], NEES_DOF)
+    v = nees[ok]
+    out["sample_in_band_frac"] = float(np.mean((v >= lo1) & (v <= hi1)))
+    keys, inv = np.unique(np.round(t[ok], 6), return_inverse=True)
+    m = np.bincount(inv).astype(float)
+    avg = np.bincount(inv, weights=v) / m
+    lo = chi2.ppf((1 - NEES_BAND) / 2, NEES_DOF * m) / m
+    hi = chi2.ppf((1 + NEES_BAND) / 2, NEES_DOF * m) / m
+    out.update(steps=int(len(keys)), step_in_band_frac=float(np.mean((avg >= lo) & (avg <= hi))),
+               step_above_frac=float(np.mean(avg > hi)), step_below_frac=float(np.mean(avg < lo)))
+    return out
 
 
 def _peer_summary(err, age, sigma) -> dict:
@@ -502,6 +565,10 @@ def analyze(run_dir: Path) -> Analysis:
     cat_p = [np.concatenate([getattr(ps, k) for ps in peers.values()]) if peers else np.zeros(0)
              for k in ("err", "age", "sigma")]
     peer_overall = _peer_summary(*cat_p)
+    nees = nees_consistency(
+        np.concatenate([ps.t for ps in peers.values()]) if peers else np.zeros(0),
+        np.concatenate([ps.nees for ps in peers.values()]) if peers else np.zeros(0))
+    peer_overall["nees"] = nees
 
     # -- comms -----------------------------------------------------------------------------------
     links, all_rx = {}, []
@@ -515,6 +582,8 @@ def analyze(run_dir: Path) -> Analysis:
             links[f"{snd}->{vid}"] = link_stats(rows)
     comms = {"overall": link_stats(all_rx), "links": links,
              "tx": {str(v): len(pl.by_kind.get("tx", [])) for v, pl in sorted(logs.vehicles.items())}}
+    frames = frame_rates(logs, t_end)
+    comms["frames"] = frames
 
     # -- outcome ---------------------------------------------------------------------------------
     region = REGION_CELLS * f
@@ -551,6 +620,11 @@ def analyze(run_dir: Path) -> Analysis:
         "peer_error_mean_m": peer_overall["error_mean_m"], "peer_error_p95_m": peer_overall["error_p95_m"],
         "peer_error_max_m": peer_overall["error_max_m"], "peer_in_2sigma_frac": peer_overall["in_2sigma_frac"],
         "aoi_mean_s": peer_overall["aoi_mean_s"], "aoi_max_s": peer_overall["aoi_max_s"],
+        "peer_nees_mean": nees["mean"], "peer_nees_step_in_band_frac": nees["step_in_band_frac"],
+        "peer_nees_sample_in_band_frac": nees["sample_in_band_frac"],
+        "peer_nees_step_above_frac": nees["step_above_frac"],
+        "msgs_per_vehicle_min": frames["per_vehicle_min"], "reports_per_vehicle_min": frames["reports_per_vehicle_min"],
+        "polls_per_vehicle_min": frames["polls_per_vehicle_min"],
         "delivered_ratio": lat["delivered_ratio"], "latency_mean_s": lat["latency_mean_s"],
         "latency_p95_s": lat["latency_p95_s"], "messages_sent": lat["sent"],
         "messages_delivered": lat["delivered"],
