@@ -198,3 +198,36 @@ def test_smoke_sweep_with_real_fleets(tmp_path):
     assert float(by_loss[0.5]["delivered_ratio"]) < 0.9
     for r in rows:
         assert float(r["t_end_s"]) == pytest.approx(30.0) and int(r["n_alive_end"]) == 4
+
+
+@pytest.mark.unit
+def test_section_key_grid_axes_with_string_values(tmp_path):
+    body = BASE.replace("loss_prob = [0.0, 0.3, 0.6]\ndelay_s = [0.0, 2.0]\n",
+                        'delay_s = [0.0, 2.0]\nchannel.mac = ["tdma", "event"]\npeers.predictor = ["cv", "intent"]\n')
+    exp = load_experiment(write_exp(tmp_path, body))
+    assert exp.grid.axes() == {"delay_s": (0.0, 2.0), "channel.mac": ("tdma", "event"),
+                               "peers.predictor": ("cv", "intent")}
+    specs = plan(exp)
+    assert len(specs) == 16
+    s = next(s for s in specs if s.slug == "delay2_mac-event_predictor-intent-s1")
+    assert s.scenario.channel.mac == "event" and s.scenario.peers.predictor == "intent"
+    assert s.scenario.channel.delay_s == 2.0
+    for bad, where in (('channel.macc = ["tdma"]', "grid.channel.macc"),
+                       ('nope.mac = ["tdma"]', "grid.nope.mac"),
+                       ('channel.mac = ["tdma", "tdma"]', "grid.channel.mac"),
+                       ('channel.mac = ["aloha"]', "grid (loss0_mac-aloha)")):
+        p = write_exp(tmp_path, BASE.replace("delay_s = [0.0, 2.0]\n", bad + "\n"), "bad.toml")
+        with pytest.raises(ConfigError) as ei:
+            plan(load_experiment(p))
+        assert str(ei.value).startswith(f"{p}: {where}"), str(ei.value)
+
+
+@pytest.mark.unit
+def test_comms_schemes_experiment_is_valid():
+    exp = load_experiment(EXPERIMENTS / "comms_schemes.toml")
+    specs = plan(exp)
+    assert len(specs) == 160 and exp.info.mode == "inprocess"
+    assert {s.scenario.clock.tick_s for s in specs} == {0.2}
+    assert {(s.scenario.channel.mac, s.scenario.channel.modem, s.scenario.peers.predictor) for s in specs} == {
+        (m, mo, p) for m in ("broadcast", "tdma", "poll", "event") for mo in ("fsk80", "psk1000")
+        for p in ("cv", "intent")}

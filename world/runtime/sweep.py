@@ -11,6 +11,8 @@ Experiment file (TOML; unknown keys and bad values are :class:`config.schema.Con
     [grid]                       # any of these, each a list; the full cartesian product is run
     loss_prob = [0.0, 0.3]
     delay_s = [0.0, 2.0]         # (burst_length, jitter_s, range_m too)
+    channel.mac = ["tdma", "event"]   # or any section.key of the scenario (numbers or strings)
+    peers.predictor = ["cv", "intent"]
     [overrides]                  # section.key = value, applied to every run before the grid
     world.t_max_s = 600.0
 
@@ -29,6 +31,7 @@ other run folder is deleted and run again.
 from __future__ import annotations
 
 import csv
+import dataclasses
 import itertools
 import json
 import math
@@ -98,8 +101,31 @@ class GridSpec:
             if v is not None and (not v or len(set(v)) != len(v)):
                 raise ValueError(f"{k} must be a non-empty list of distinct values, got {list(v)}")
 
-    def axes(self) -> dict[str, tuple[float, ...]]:
-        return {k: getattr(self, k) for k in GRID_KEYS if getattr(self, k) is not None}
+    # section.key axes (issue 12), appended after the channel keys above; set by load_experiment
+    dotted: tuple[tuple[str, tuple[Any, ...]], ...] = param((), "-", "issue 12",
+                                                            "(section.key, values) axes of any scenario block")
+
+    def axes(self) -> dict[str, tuple[Any, ...]]:
+        out: dict[str, tuple[Any, ...]] = {k: getattr(self, k) for k in GRID_KEYS if getattr(self, k) is not None}
+        out.update(dict(self.dotted))
+        return out
+
+
+def _dotted_axes(table: dict, file: str) -> tuple[dict, tuple[tuple[str, tuple[Any, ...]], ...]]:
+    """Split ``[grid]`` into the plain channel keys and the ``section.key`` axes (validated)."""
+    from config.scenario import SECTIONS, section_class
+    plain = {k: v for k, v in table.items() if not isinstance(v, dict)}
+    axes = []
+    for key, values in _flatten({k: v for k, v in table.items() if isinstance(v, dict)}, file).items():
+        section, _, name = key.partition(".")
+        if section not in SECTIONS or not name or "." in name:
+            raise ConfigError(file, f"grid.{key}", f"expected section.key with section one of {sorted(SECTIONS)}")
+        if name not in {f.name for f in dataclasses.fields(section_class(section))}:
+            raise ConfigError(file, f"grid.{key}", f"[{section}] has no key {name!r}")
+        if not isinstance(values, list) or not values or len(set(map(repr, values))) != len(values):
+            raise ConfigError(file, f"grid.{key}", "must be a non-empty list of distinct values")
+        axes.append((key, tuple(values)))
+    return plain, tuple(axes)
 
 
 @dataclass(frozen=True)
@@ -178,7 +204,8 @@ def load_experiment(path: str | Path) -> Experiment:
     if "experiment" not in doc:
         raise ConfigError(file, "experiment", "missing section [experiment]")
     info = build(ExperimentInfo, doc["experiment"], file=file, where="experiment")
-    grid = build(GridSpec, doc.get("grid", {}), file=file, where="grid")
+    plain_grid, dotted = _dotted_axes(doc.get("grid", {}), file)
+    grid = dataclasses.replace(build(GridSpec, plain_grid, file=file, where="grid"), dotted=dotted)
     from config.scenario import SECTIONS
     overrides: dict[str, dict[str, Any]] = {}
     for key, value in _flatten(doc.get("overrides", {}), file).items():
@@ -199,10 +226,24 @@ def _replace(scenario, section: str, changes: dict[str, Any], file: str, where: 
     return scenario.replace_block(section, **{k: getattr(checked, k) for k in changes})
 
 
-def slug_of(point: dict[str, float]) -> str:
+def _slug_value(v: Any) -> str:
+    return f"{v:g}" if isinstance(v, (int, float)) and not isinstance(v, bool) else str(v)
+
+
+def slug_of(point: dict[str, Any]) -> str:
     if not point:
         return "base"
-    return "_".join(f"{SLUG_NAMES[k]}{v:g}" for k, v in point.items())
+    return "_".join(f"{SLUG_NAMES[k]}{_slug_value(v)}" if k in SLUG_NAMES
+                    else f"{k.partition('.')[2]}-{_slug_value(v)}" for k, v in point.items())
+
+
+def _point_changes(point: dict[str, Any]) -> dict[str, dict[str, Any]]:
+    """Grid point -> section -> {key: value} (plain keys are [channel] keys)."""
+    out: dict[str, dict[str, Any]] = {}
+    for k, v in point.items():
+        section, _, name = k.partition(".") if "." in k else ("channel", "", k)
+        out.setdefault(section, {})[name] = v
+    return out
 
 
 def grid_points(grid: GridSpec) -> list[dict[str, float]]:
@@ -221,7 +262,9 @@ def plan(exp: Experiment) -> list[RunSpec]:
     specs = []
     for point in grid_points(exp.grid):
         slug = slug_of(point)
-        sc = _replace(base, "channel", point, file, f"grid ({slug})") if point else base
+        sc = base
+        for section, changes in _point_changes(point).items():
+            sc = _replace(sc, section, changes, file, f"grid ({slug})")
         for seed in exp.info.seeds:
             specs.append(RunSpec(point=point, seed=seed, slug=f"{slug}-s{seed}", scenario=sc.with_seed(seed)))
     return specs
@@ -452,14 +495,16 @@ def summary_plots(results: list[RunResult], axes_values: dict[str, tuple], figdi
         nrow = math.ceil(len(SUMMARY_METRICS) / ncol)
         fig, axs = plt.subplots(nrow, ncol, figsize=(4.6 * ncol, 3.6 * nrow), squeeze=False,
                                 layout="constrained")
-        xs = np.asarray(axes_values[xp], float)
+        vals = list(axes_values[xp])
+        numeric = all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in vals)
+        xs = np.asarray(vals, float) if numeric else np.arange(len(vals), dtype=float)   # strings: categories
         for ax, (key, label) in zip(axs.ravel(), SUMMARY_METRICS):
             for ci, combo in enumerate(combos):
                 sel = [r for r in done if all(r.spec.point[o] == v for o, v in zip(others, combo))]
                 stats = [interval([_value(r, key) for r in sel if r.spec.point[xp] == x], key in BINARY_METRICS)
-                         for x in xs]
+                         for x in vals]
                 m, lo, hi, _ = (np.asarray(c, float) for c in zip(*stats))
-                lab = ", ".join(f"{o} = {v:g}" for o, v in zip(others, combo)) or "all runs"
+                lab = ", ".join(f"{o} = {_slug_value(v)}" for o, v in zip(others, combo)) or "all runs"
                 line, = ax.plot(xs, m, "o-", ms=4, label=lab)
                 ax.fill_between(xs, lo, hi, color=line.get_color(), alpha=0.15, lw=0)
             if not any(np.isfinite(_value(r, key) if _value(r, key) is not None else np.nan) for r in done):
@@ -467,6 +512,8 @@ def summary_plots(results: list[RunResult], axes_values: dict[str, tuple], figdi
                         transform=ax.transAxes, color="0.4")
             if key in BINARY_METRICS:
                 ax.set_ylim(-0.05, 1.05)
+            if not numeric:
+                ax.set_xticks(xs, [str(v) for v in vals])
             ax.set_xlabel(xp)
             ax.set_ylabel(label)
             ax.grid(True, alpha=0.3)
