@@ -12,9 +12,18 @@ Per sample of period T (all in simulation time):
   3. guidance on the estimate: force (eq. 2), conditioning (Table 3) -> command c
   4. autopilot (eqs. 41-45) -> actuators; ask the MAC (comms/acoustic/mac.py) whether to transmit
      now, and what: an own-state report (with the conditioned command as intent when the peers
-     predict from intent) or a poll request to one peer
+     predict from intent) or a poll request to one peer; nothing while the own modem transmits
   5. plant RK4 over T with process noise; SP-UKF predict with the same actuator values
 A delivered report goes to the peer table, a delivered poll request to the MAC.
+
+Two transports for peer traffic, chosen by ``[channel] modem``:
+- ``ideal`` (default, the original model): :class:`Estimate` messages through one
+  :class:`comms.channel.Link` per peer (loss, fixed delay + jitter, range), decided on hearing;
+- a physical modem (``fsk80``, ``psk1000``, ``psk5000``): :class:`Frame` messages carrying the
+  fixed-point acoustic payload (comms/acoustic/payload.py) plus medium metadata; the vehicle's
+  :class:`comms.acoustic.medium.ModemRx` decides each reception at the first sample at or after
+  its end (propagation, airtime, half-duplex, collisions, SNR, overlays, faults) and the peer
+  table gets the QUANTIZED values of the payload. Needs ``clock.tick_s == guidance.T``.
 """
 from __future__ import annotations
 
@@ -24,11 +33,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from comms.acoustic.mac import make_mac
+from comms.acoustic import payload as acoustic_payload
+from comms.acoustic.mac import Send, make_mac
+from comms.acoustic.medium import CommsFaults, Medium, ModemRx, Reception
 from comms.acoustic.modems import preset
-from comms.acoustic.payload import frame_bytes
+from comms.channel import Delivery as LinkDelivery
 from comms.channel import Link
-from comms.messages import Estimate
+from comms.messages import Estimate, Frame
 from config.seeding import rng
 from vehicle import state as S
 from vehicle.control import ControllerState, autopilot
@@ -61,9 +72,24 @@ def _wrap(a: float) -> float:
     return (a + math.pi) % (2 * math.pi) - math.pi
 
 
-def intent_of(cmd, parking_now: bool) -> tuple[float, float, float, float]:
-    """The intent block of a report: (u_c, psi_c, r_c, parking 0/1)."""
-    return (float(cmd.u_c), float(_wrap(cmd.psi_c)), float(cmd.r_c), 1.0 if parking_now else 0.0)
+def intent_from_report(dec: dict) -> Intent | None:
+    """The :class:`vehicle.peers.Intent` of a decoded acoustic report (None without intent block)."""
+    it = dec.get("intent")
+    if not it:
+        return None
+    return Intent(u_c=it["u_c"], psi_c=it["psi_c"], r_c=it["r_c"], parking=bool(it["parking"]),
+                  speed=dec["speed"], heading=dec["heading"])
+
+
+def _estimate_values(m: Estimate):
+    """(state [x, y, vx, vy], cov 4x4, intent or None) of an ideal-modem report."""
+    cov = np.asarray(m.cov, float).reshape(4, 4)
+    state = np.array([m.pos[0], m.pos[1], m.vel[0], m.vel[1]], float)
+    intent = None
+    if m.intent:
+        u_c, psi_c, r_c, park = m.intent
+        intent = Intent(u_c=u_c, psi_c=psi_c, r_c=r_c, parking=park >= 0.5, speed=m.speed, heading=m.heading)
+    return state, cov, intent
 
 
 class _MacInputs:
@@ -109,6 +135,11 @@ class VehicleAgent:
         ratio = clock.tick_s / self.T
         if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
             raise ValueError(f"clock.tick_s ({clock.tick_s}) must be a whole multiple of guidance.T ({self.T})")
+        channel = scenario.channel
+        self.acoustic = channel.modem != "ideal"
+        if self.acoustic and round(ratio) != 1:
+            raise ValueError(f"modem {channel.modem!r} needs clock.tick_s == guidance.T ({self.T} s), "
+                             f"got tick_s = {clock.tick_s} s (receptions are decided on tick boundaries)")
         self.samples_per_tick = int(round(ratio))
         self.plant_substeps = max(1, int(round(self.T / clock.plant_dt_s)))   # plant RK4 steps per sample
         self.log = log or (lambda kind, **f: None)
@@ -116,17 +147,24 @@ class VehicleAgent:
         self.x = initial_state(spec)
         self.noise = GaussMarkovBank(scenario.measurement_noise, rng(seed, "vehicle", vid, "measurement"), self.T)
         for f in scenario.faults:
-            if f.vehicle == vid:
+            if getattr(f, "kind", "sensor") == "sensor" and f.vehicle == vid:
                 self.noise.force_fault(f.channel_indices, f.start_s, f.start_s + f.duration_s)
+        self.faults = CommsFaults.from_specs(scenario.faults)
+        self._comms_faults = bool(self.faults.outages or self.faults.partitions)
         self.proc = ProcessNoise(scenario.process_noise, rng(seed, "vehicle", vid, "process"), self.T)
         self.ukf = SPUKF(scenario.estimator, self.plant, self.x.copy(), dt=self.T)
         g = scenario.guidance
         self.peers = PeerTable(vid, scenario.peers, limits=Limits(udot_max=g.udot_max, r_max=g.r_max))
         self.links = {j: Link(scenario.channel, seed, j, vid) for j in scenario.ids if j != vid}
         self.send_intent = scenario.peers.predictor == "intent"
-        self.mac = make_mac(scenario.channel, scenario.ids, vid, self.T, self.report_airtime_s())
+        self.mac = make_mac(channel, scenario.ids, vid, self.T, self.report_airtime_s())
         self.alive: list[int] = list(scenario.ids)
-        self.self_belief = None      # what the peers hold of this vehicle from its last report
+        self.self_belief = None      # the peers' belief of this vehicle from its last report (event MAC)
+        self.modem: ModemRx | None = None
+        if self.acoustic:
+            self.modem = ModemRx(Medium(channel), seed, vid, self.links, self.faults)
+        self.peer_seq: dict[int, int] = {}          # last full seq decoded per peer (acoustic)
+        self.peer_intent: dict[int, dict | None] = {}   # last intent block per peer (acoustic)
         self.ctrl = ControllerState()
         self.u_act = np.zeros(S.N_INPUTS)
         self.obstacles: list = []
@@ -154,30 +192,94 @@ class VehicleAgent:
             if peer not in alive:
                 self.forget_peer(peer)
 
-    def hear(self, msg: Estimate) -> None:
-        """A peer's estimate message reached this vehicle's modem (the transport delivered it).
+    def _count(self, key: str) -> None:
+        self.counts[key] = self.counts.get(key, 0) + 1
+
+    def hear(self, msg: Estimate | Frame) -> None:
+        """A peer's message reached this vehicle's modem (the transport delivered it).
 
         The channel model decides, from this link's own random stream, whether the acoustic medium
         lost it and when it arrives. Must be called in (sender, seq) order within a tick."""
+        if isinstance(msg, Frame):
+            self._hear_frame(msg)
+            return
         link = self.links.get(msg.sender)
         self.counts["rx"] += 1
         if link is None:
             return
         d = link.transmit(msg.seq, msg.t, np.asarray(msg.tx_pos, float), self.x[S.X:S.Z])
-        self.counts["rx_" + d.reason if d.reason != "ok" else "rx_delivered"] += 1
+        if self._comms_faults and d.delivered:
+            if self.faults.partitioned(msg.sender, self.id, msg.t):
+                d = LinkDelivery(False, math.inf, "partition")
+            elif self.faults.rx_out(self.id, d.t_arrive, d.t_arrive):
+                d = LinkDelivery(False, math.inf, "outage")
+        self._count("rx_" + d.reason if d.reason != "ok" else "rx_delivered")
         self.log("rx", t=self.t, sender=msg.sender, seq=msg.seq, t_send=msg.t, delivered=d.delivered,
                  t_arrive=d.t_arrive, reason=d.reason)
         if d.delivered:
             heapq.heappush(self.pending, Delivery(d.t_arrive, msg.sender, msg.seq, msg))
 
+    def _hear_frame(self, msg: Frame) -> None:
+        """An acoustic frame some peer put on the water: the modem decides it when it has ended."""
+        self.counts["rx"] += 1
+        if self.modem is None or msg.sender not in self.links:
+            self._count("rx_unexpected")
+            return
+        self.modem.hear(sender=msg.sender, seq=msg.seq, kind=msg.kind, t_send=msg.t,
+                        payload=msg.payload, tx_pos=msg.tx_pos, rx_pos=self.x[S.X:S.Z + 1])
+
+    def _on_reception(self, r: Reception, t: float) -> None:
+        """A decided reception at sample ``t``: count, log, and hand a decoded payload on."""
+        self._count("rx_delivered" if r.delivered else "rx_" + r.reason)
+        self.log("rx", t=t, sender=r.sender, seq=r.seq, t_send=r.t_send, delivered=r.delivered,
+                 t_arrive=r.t_end if r.delivered else math.inf, reason=r.reason, frame=r.kind,
+                 t_start=r.t_start, t_end=r.t_end, d=r.d, snr_db=r.snr_db, nbytes=len(r.payload))
+        if not r.delivered:
+            return
+        try:
+            dec = acoustic_payload.decode(r.payload, t_now=t)
+        except acoustic_payload.PayloadError:
+            self._count("rx_undecodable")
+            return
+        if dec["kind"] == "report":
+            self.on_report(dec, r, t)
+        elif dec["kind"] == "poll":
+            self.on_poll(dec, r, t)
+
+    def on_report(self, dec: dict, r: Reception, t: float) -> None:
+        """A received own-state report (quantized values) updates the peer table."""
+        sender = r.sender
+        if dec["sender"] != sender:
+            self._count("rx_forged")
+            return
+        seq = acoustic_payload.unwrap_seq(dec["seq16"], self.peer_seq.get(sender))
+        state, cov = acoustic_payload.peer_state_cov(dec)
+        if not self.peers.receive(peer=sender, seq=seq, t_source=dec["t"], state=state, cov=cov, t_now=t,
+                                  intent=intent_from_report(dec)):
+            self._count("rx_stale")
+            return
+        self.peer_seq[sender] = seq
+        self.peer_intent[sender] = dec["intent"]
+
+    def on_poll(self, dec: dict, r: Reception, t: float) -> None:
+        """A received poll request (the poll MAC answers it; the others ignore it)."""
+        if dec["requester"] != r.sender:
+            self._count("rx_forged")
+            return
+        self._count("rx_poll")
+        self.mac.on_poll(t, dec["requester"], dec["target"])
+
     def report_airtime_s(self) -> float:
         """Airtime (s) of the largest frame a TDMA slot must hold: the report (with its intent block
         when the peers predict from intent) on this scenario's modem (0 for the ideal modem)."""
-        return preset(self.sc.channel.modem).airtime_s(frame_bytes("report", intent=self.send_intent))
+        return preset(self.sc.channel.modem).airtime_s(
+            acoustic_payload.frame_bytes("report", intent=self.send_intent))
 
     def forget_peer(self, peer: int) -> None:
         """The world reports ``peer`` dead: drop its belief and anything still in flight from it."""
         self.peers.forget(peer)
+        if self.modem is not None:
+            self.modem.forget(peer)
         self.pending = [d for d in self.pending if d.sender != peer]
         heapq.heapify(self.pending)
 
@@ -193,6 +295,9 @@ class VehicleAgent:
 
     def _sample(self) -> Estimate | None:
         t = self.t
+        if self.modem is not None:
+            for r in self.modem.decide(t):
+                self._on_reception(r, t)
         while self.pending and self.pending[0].t_arrive <= t + 1e-9:
             d = heapq.heappop(self.pending)
             self._deliver(d.msg, t)
@@ -212,34 +317,17 @@ class VehicleAgent:
         self.u_act = np.asarray(u_act, float)
 
         msg = None
-        send = self.mac.want_send(t, _MacInputs(self, pos))
+        send = None
+        if not (self.modem is not None and self.modem.busy(t)):   # half-duplex: one frame at a time
+            send = self.mac.want_send(t, _MacInputs(self, pos))
         if send is not None:
-            self.seq += 1
-            P = self.ukf.P
-            idx = [S.X, S.Y]
-            cov = np.zeros((4, 4))
-            cov[:2, :2] = P[np.ix_(idx, idx)]
-            # velocity covariance from body-velocity and heading covariance (first order)
-            c, s = math.cos(xh[S.PSI]), math.sin(xh[S.PSI])
-            J = np.array([[c, -s, -xh[S.U] * s - xh[S.V] * c], [s, c, xh[S.U] * c - xh[S.V] * s]])
-            jdx = [S.U, S.V, S.PSI]
-            cov[2:, 2:] = J @ P[np.ix_(jdx, jdx)] @ J.T
-            cov = 0.5 * (cov + cov.T)
-            intent = ()
-            if send.kind == "report" and self.send_intent:
-                intent = intent_of(cmd, self._parking(f, xh))
-            msg = Estimate(sender=self.id, seq=self.seq, t=t, pos=tuple(float(v) for v in xh[S.X:S.PHI]),
-                           vel=(float(vel[0]), float(vel[1])), heading=float(_wrap(xh[S.PSI])),
-                           speed=float(xh[S.U]), cov=tuple(float(v) for v in cov.ravel()),
-                           tx_pos=(float(self.x[S.X]), float(self.x[S.Y])), intent=intent,
-                           poll=-1 if send.kind == "report" else int(send.target))
-            self.counts["tx"] += 1
-            self.counts["tx_" + send.kind] += 1
-            if send.kind == "report":
-                self.self_belief = self._belief_of(msg, t)
-                self.log("tx", t=t, seq=self.seq, frame="report")
+            intent = self._intent(cmd, f, xh) if send.kind == "report" and self.send_intent else None
+            if self._comms_faults and self.faults.tx_out(self.id, t):
+                self._count("tx_outage")         # the modem is off: nothing goes on the water
+            elif self.acoustic:
+                msg = self._send_frame(t, xh, vel, send, intent)
             else:
-                self.log("tx", t=t, seq=self.seq, frame="poll", target=int(send.target))
+                msg = self._send_estimate(t, xh, vel, send, intent)
 
         if self.k_sample % self.sc.logging.step_every == 0:
             self.log("step", t=t, x=self.x, xhat=xh, Pdiag=np.diag(self.ukf.P), y=y, u=self.u_act,
@@ -260,40 +348,96 @@ class VehicleAgent:
         self.t = self.k_sample * self.T
         return msg
 
-    # -- frames ------------------------------------------------------------------------------
-    def _parking(self, f, xh) -> bool:
-        """Whether the conditioning parks the vehicle (``conditioning.park``'s test, in its frame)."""
+    def _own_cov(self, xh: np.ndarray) -> np.ndarray:
+        """4x4 covariance of the own [x, y, vx, vy] estimate (what a report carries)."""
+        P = self.ukf.P
+        idx = [S.X, S.Y]
+        cov = np.zeros((4, 4))
+        cov[:2, :2] = P[np.ix_(idx, idx)]
+        # velocity covariance from body-velocity and heading covariance (first order)
+        c, s = math.cos(xh[S.PSI]), math.sin(xh[S.PSI])
+        J = np.array([[c, -s, -xh[S.U] * s - xh[S.V] * c], [s, c, xh[S.U] * c - xh[S.V] * s]])
+        jdx = [S.U, S.V, S.PSI]
+        cov[2:, 2:] = J @ P[np.ix_(jdx, jdx)] @ J.T
+        return 0.5 * (cov + cov.T)
+
+    def _intent(self, cmd, f, xh) -> dict:
+        """The intent block of a report: the conditioned command of this sample (sec. 5.4) and
+        whether the conditioning parks the vehicle (``conditioning.park``'s test, in its frame:
+        |f_pot| below park_force, with the unpark hysteresis at rest)."""
         g = self.sc.guidance
-        if g.park_force <= 0:
-            return False
-        u = max(float(xh[S.U]), 0.0)
-        c, s_ = math.cos(xh[S.PSI]), math.sin(xh[S.PSI])
-        f_par, f_perp = f[0] * c + f[1] * s_, -f[0] * s_ + f[1] * c
-        threshold = g.park_force * g.unpark_factor if u < g.rest_speed else g.park_force
-        return bool(math.hypot(f_par + g.damping * u, f_perp) < threshold)
+        parking = False
+        if g.park_force > 0:
+            u = max(float(xh[S.U]), 0.0)
+            c, s_ = math.cos(xh[S.PSI]), math.sin(xh[S.PSI])
+            f_par, f_perp = f[0] * c + f[1] * s_, -f[0] * s_ + f[1] * c
+            threshold = g.park_force * g.unpark_factor if u < g.rest_speed else g.park_force
+            parking = bool(math.hypot(f_par + g.damping * u, f_perp) < threshold)
+        return {"u_c": float(cmd.u_c), "psi_c": float(_wrap(cmd.psi_c)), "r_c": float(cmd.r_c),
+                "parking": parking}
 
-    def _report_values(self, m: Estimate):
-        """(state [x, y, vx, vy], cov 4x4, intent or None) of a report as its receivers get it."""
-        cov = np.asarray(m.cov, float).reshape(4, 4)
-        state = np.array([m.pos[0], m.pos[1], m.vel[0], m.vel[1]], float)
-        intent = None
-        if m.intent:
-            u_c, psi_c, r_c, park = m.intent
-            intent = Intent(u_c=u_c, psi_c=psi_c, r_c=r_c, parking=park >= 0.5, speed=m.speed, heading=m.heading)
-        return state, cov, intent
+    def report_payload(self, t: float, xh: np.ndarray, vel: np.ndarray, intent: dict | None = None) -> bytes:
+        """The acoustic own-state report of this sample (comms/acoustic/payload.py)."""
+        cov = self._own_cov(xh)
+        return acoustic_payload.encode_report(
+            sender=self.id, seq=self.seq, t=t, pos=(xh[S.X], xh[S.Y], xh[S.Z]), vel=vel,
+            heading=float(xh[S.PSI]), speed=float(xh[S.U]), pos_cov=cov[:2, :2],
+            vel_var=float(np.linalg.eigvalsh(cov[2:, 2:])[-1]), intent=intent)
 
-    def _belief_of(self, m: Estimate, t_now: float):
-        state, cov, intent = self._report_values(m)
-        return self.peers.belief_from_report(peer=m.sender, seq=m.seq, t_source=m.t, state=state, cov=cov,
-                                            t_now=t_now, intent=intent)
+    def _sent(self, t: float, send: Send, **fields) -> None:
+        self.counts["tx"] += 1
+        self.counts["tx_" + send.kind] += 1
+        extra = {"target": int(send.target)} if send.kind == "poll" else {}
+        self.log("tx", t=t, seq=self.seq, frame=send.kind, **extra, **fields)
+
+    def _send_frame(self, t: float, xh: np.ndarray, vel: np.ndarray, send: Send,
+                    intent: dict | None = None) -> Frame:
+        """Put one frame on the water at ``t``: airtime charged on this modem (half-duplex)."""
+        self.seq += 1
+        if send.kind == "report":
+            data = self.report_payload(t, xh, vel, intent)
+            # the event MAC predicts itself from exactly what the peers decode
+            dec = acoustic_payload.decode_report(data, t_now=t)
+            state, cov = acoustic_payload.peer_state_cov(dec)
+            self.self_belief = self.peers.belief_from_report(
+                peer=self.id, seq=self.seq, t_source=dec["t"], state=state, cov=cov, t_now=t,
+                intent=intent_from_report(dec))
+        else:
+            data = acoustic_payload.encode_poll(requester=self.id, target=int(send.target), t=t)
+        air = self.modem.transmit(t, len(data))
+        self._sent(t, send, nbytes=len(data), airtime=air)
+        return Frame(sender=self.id, seq=self.seq, t=t, kind=send.kind, payload=data,
+                     tx_pos=(float(self.x[S.X]), float(self.x[S.Y]), float(self.x[S.Z])))
+
+    def _send_estimate(self, t: float, xh: np.ndarray, vel: np.ndarray, send: Send,
+                       intent: dict | None = None) -> Estimate:
+        """The ideal modem's message (full floats; a poll request carries the state unused)."""
+        self.seq += 1
+        cov = self._own_cov(xh)
+        block = () if intent is None else (intent["u_c"], intent["psi_c"], intent["r_c"],
+                                           1.0 if intent["parking"] else 0.0)
+        msg = Estimate(sender=self.id, seq=self.seq, t=t, pos=tuple(float(v) for v in xh[S.X:S.PHI]),
+                       vel=(float(vel[0]), float(vel[1])), heading=float(_wrap(xh[S.PSI])),
+                       speed=float(xh[S.U]), cov=tuple(float(v) for v in cov.ravel()),
+                       tx_pos=(float(self.x[S.X]), float(self.x[S.Y])), intent=block,
+                       poll=-1 if send.kind == "report" else int(send.target))
+        if send.kind == "report":
+            state, cov4, it = _estimate_values(msg)
+            self.self_belief = self.peers.belief_from_report(peer=self.id, seq=self.seq, t_source=t,
+                                                            state=state, cov=cov4, t_now=t, intent=it)
+            self._sent(t, send)
+        else:
+            self._sent(t, send)
+        return msg
 
     def _deliver(self, m: Estimate, t: float) -> None:
-        """A frame reached this vehicle at ``t``: a poll request goes to the MAC, a report to the peers."""
+        """An ideal-modem message reached this vehicle at ``t``: a poll request goes to the MAC, a
+        report to the peer table."""
         if m.poll >= 0:
-            self.counts["rx_poll"] += 1
+            self._count("rx_poll")
             self.mac.on_poll(t, m.sender, m.poll)
             return
-        state, cov, intent = self._report_values(m)
+        state, cov, intent = _estimate_values(m)
         if not self.peers.receive(peer=m.sender, seq=m.seq, t_source=m.t, state=state, cov=cov, t_now=t,
                                   intent=intent):
             self.counts["rx_stale"] += 1
@@ -314,7 +458,8 @@ class VehicleAgent:
                 "ukf_repairs": float(getattr(self.ukf, "repairs", 0))}
 
     def finish(self) -> None:
-        self.log("end", t=self.t, x=self.x, counts=self.counts,
+        extra = {"drops": self.modem.drop_counts()} if self.modem is not None else {}
+        self.log("end", t=self.t, x=self.x, counts=self.counts, **extra,
                  ukf_counts=dict(getattr(self.ukf, "counts", {})),
                  peers_dropped=self.peers.dropped, mac=self.mac.name, mac_sent=dict(self.mac.sent),
                  mac_triggers=dict(getattr(self.mac, "triggers", {})))
