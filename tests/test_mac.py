@@ -3,8 +3,16 @@ import math
 
 import pytest
 
-from comms.acoustic.mac import (BroadcastMac, EventMac, PollMac, Send, TdmaMac, TdmaSchedule, make_mac,
-                                tdma_slot_s)
+from comms.acoustic.mac import (
+    BroadcastMac,
+    EventMac,
+    PollMac,
+    Send,
+    TdmaMac,
+    TdmaSchedule,
+    make_mac,
+    tdma_slot_s,
+)
 from comms.channel import ChannelParams, SendSchedule
 
 pytestmark = pytest.mark.unit
@@ -26,7 +34,7 @@ class Inputs:
 
 
 def _samples(t_end, T=T):
-    return [k * T for k in range(int(round(t_end / T)))]
+    return [k * T for k in range(round(t_end / T))]
 
 
 def test_tdma_cycle_for_4_vehicles_at_300_m_matches_the_hand_computation():

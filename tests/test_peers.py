@@ -57,9 +57,9 @@ def test_params_validate():
 
 
 # --- intent predictor (issue 12) -------------------------------------------------------------------
-import math  # noqa: E402
+import math
 
-from vehicle.peers import Intent, Limits, intent_track  # noqa: E402
+from vehicle.peers import Intent, Limits, intent_track
 
 LIM = Limits(udot_max=0.05, r_max=0.1)
 

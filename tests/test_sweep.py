@@ -15,10 +15,17 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from test_metrics import make_run
 
 from config.schema import ConfigError
-from test_metrics import make_run
-from world.runtime.sweep import grid_points, interval, load_experiment, plan, run_sweep, slug_of
+from world.runtime.sweep import (
+    grid_points,
+    interval,
+    load_experiment,
+    plan,
+    run_sweep,
+    slug_of,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 EXPERIMENTS = ROOT / "config" / "experiments"

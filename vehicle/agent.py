@@ -95,7 +95,7 @@ def _estimate_values(m: Estimate):
 class _MacInputs:
     """What the MAC may ask the vehicle at a transmit opportunity (lazily)."""
 
-    def __init__(self, agent: "VehicleAgent", pos: np.ndarray) -> None:
+    def __init__(self, agent: VehicleAgent, pos: np.ndarray) -> None:
         self.agent, self.pos = agent, pos
 
     def drift_m(self, t: float) -> float:
@@ -117,7 +117,7 @@ class Delivery:
     seq: int
     msg: Estimate
 
-    def __lt__(self, other: "Delivery") -> bool:
+    def __lt__(self, other: Delivery) -> bool:
         return (self.t_arrive, self.sender, self.seq) < (other.t_arrive, other.sender, other.seq)
 
 

@@ -49,7 +49,10 @@ from collections import Counter
 from collections.abc import Mapping, Sequence
 from typing import NamedTuple, Protocol
 
-from comms.channel import MACS, SendSchedule  # MACS: the one list, next to ChannelParams
+from comms.channel import (  # MACS: the one list, next to ChannelParams
+    MACS,
+    SendSchedule,
+)
 
 FRAME_KINDS = ("report", "poll")
 _EPS_T = 1e-9      # tolerance on comparisons of sums of float time steps (s, relative to max(1, t))
@@ -92,7 +95,7 @@ class TdmaSchedule:
     """One slot per vehicle per cycle, from simulation time 0, in ascending id order."""
 
     def __init__(self, ids: Sequence[int], own_id: int, slot_s: float, T: float) -> None:
-        order = sorted(set(int(i) for i in ids))
+        order = sorted({int(i) for i in ids})
         if own_id not in order:
             raise ValueError(f"vehicle {own_id} is not among the scheduled ids {order}")
         if not (math.isfinite(slot_s) and slot_s > 0):
@@ -207,7 +210,7 @@ class PollMac(Mac):
             self.requested_by.clear()
             return self._emit(t, Send("report"))
         sig = {p: s for p, s in inputs.peer_sigmas(t).items() if p != self.own_id}
-        over = [(math.inf if s != s else s, p) for p, s in sig.items()   # NaN counts as inf
+        over = [(math.inf if math.isnan(s) else s, p) for p, s in sig.items()   # NaN counts as inf
                 if not s <= self.threshold]
         if not over:
             return None

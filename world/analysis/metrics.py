@@ -33,8 +33,8 @@ from typing import Any
 
 import numpy as np
 
-from world.model import clearances
 from world.analysis.rundata import RunLogs, load_run
+from world.model import clearances
 
 METRICS_VERSION = 1
 FORMATION_FINAL_WINDOW_S = 60.0     # "final" formation error: mean over the last 60 s (issue 7)
@@ -425,7 +425,7 @@ def nees_consistency(t: np.ndarray, nees: np.ndarray) -> dict:
     avg = np.bincount(inv, weights=v) / m
     lo = chi2.ppf((1 - NEES_BAND) / 2, NEES_DOF * m) / m
     hi = chi2.ppf((1 + NEES_BAND) / 2, NEES_DOF * m) / m
-    out.update(steps=int(len(keys)), step_in_band_frac=float(np.mean((avg >= lo) & (avg <= hi))),
+    out.update(steps=len(keys), step_in_band_frac=float(np.mean((avg >= lo) & (avg <= hi))),
                step_above_frac=float(np.mean(avg > hi)), step_below_frac=float(np.mean(avg < lo)))
     return out
 
