@@ -345,6 +345,8 @@ class PeerSamples:
     age: np.ndarray        # age of information (s)
     sigma: np.ndarray      # sqrt(trace of the believed position covariance) (m)
     nees: np.ndarray | None = None   # e^T P^-1 e of the position (2 dof); NaN without a covariance
+    e: np.ndarray | None = None      # (n, 2) believed minus true position (m)
+    cov: np.ndarray | None = None    # (n, 3) believed position covariance (Pxx, Pxy, Pyy)
 
 
 def peer_samples(obs: VehicleSeries, series: dict[int, VehicleSeries], truth: Truth) -> PeerSamples:
@@ -353,7 +355,7 @@ def peer_samples(obs: VehicleSeries, series: dict[int, VehicleSeries], truth: Tr
     total = int(counts.sum())
     if total == 0:
         z = np.zeros(0)
-        return PeerSamples(z, z.astype(int), z, z, z, z)
+        return PeerSamples(z, z.astype(int), z, z, z, z, np.zeros((0, 2)), np.zeros((0, 3)))
     t = np.repeat(obs.t, counts)
     peer = np.fromiter(chain.from_iterable(r.get("peers") or () for r in rows), int, total)
     pos = np.asarray(list(chain.from_iterable(r.get("peer_pos") or () for r in rows)), float)
@@ -384,7 +386,7 @@ def peer_samples(obs: VehicleSeries, series: dict[int, VehicleSeries], truth: Tr
     cov = np.asarray(list(chain.from_iterable(r.get("peer_cov") or [(np.nan,) * 3] * c
                                               for r, c in zip(rows, counts))), float).reshape(total, 3)
     return PeerSamples(t=t, peer=peer, err=err, age=age, sigma=np.sqrt(np.maximum(var, 0.0)),
-                       nees=position_nees(pos - true, cov))
+                       nees=position_nees(pos - true, cov), e=pos - true, cov=cov)
 
 
 NEES_DOF = 2                 # the position of a peer belief (x, y)

@@ -1,0 +1,61 @@
+"""The MACs driving a fleet (in-process, physical fsk80 modem): schedules, polls, events."""
+from __future__ import annotations
+
+import pytest
+
+from comms.runlog import load_log, vehicle_log_path
+from world.runtime.inprocess import run_inprocess
+
+pytestmark = pytest.mark.integration
+
+
+def _run(short_sim1, tmp_path, t_max=32.0, **channel):
+    sc = short_sim1.replace_block("world", t_max_s=t_max).replace_block("clock", tick_s=0.2)
+    sc = sc.replace_block("channel", modem="fsk80", **channel)
+    run_inprocess(sc, tmp_path)
+    return {vid: load_log(vehicle_log_path(tmp_path, vid)) for vid in sc.ids}
+
+
+def _kind(log, kind):
+    return log.by_kind.get(kind, [])
+
+
+def test_tdma_fleet_transmits_in_its_slots_without_collisions(short_sim1, tmp_path):
+    logs = _run(short_sim1, tmp_path, mac="tdma")
+    slot = 8 * 25 / 80 + 300 / 1500 + 0.3            # 25-byte report at 80 bit/s: 3.0 s slot, 12 s cycle
+    for vid, log in logs.items():
+        tx = [r["t"] for r in _kind(log, "tx")]
+        starts = [vid * slot + k * 4 * slot for k in range(3)]
+        assert len(tx) == 3
+        for t, s in zip(tx, starts):
+            assert 0 <= t - s < 0.2 + 1e-9
+        rx = _kind(log, "rx")
+        assert rx and all(r["reason"] == "ok" for r in rx), {r["reason"] for r in rx}
+        assert {r["sender"] for r in rx} == set(logs) - {vid}
+
+
+def test_poll_fleet_requests_and_answers(short_sim1, tmp_path):
+    logs = _run(short_sim1, tmp_path, t_max=40.0, mac="poll")
+    polls = [(vid, r["target"], r["t"]) for vid, log in logs.items() for r in _kind(log, "tx")
+             if r["frame"] == "poll"]
+    reports = {vid: [r["t"] for r in _kind(log, "tx") if r["frame"] == "report"] for vid, log in logs.items()}
+    assert polls
+    # every request heard by its target is answered by a report in the target's next slot
+    for vid, log in logs.items():
+        heard = [r for r in _kind(log, "rx") if r.get("frame") == "poll" and r["delivered"]]
+        for r in heard:
+            req = next(p for p in polls if p[0] == r["sender"] and abs(p[2] - r["t_send"]) < 1e-9)
+            if req[1] == vid and r["t"] < 40.0 - 12.0:
+                assert any(r["t"] <= t < r["t"] + 12.0 for t in reports[vid])
+    assert any(reports.values())
+
+
+def test_event_fleet_sends_fewer_reports_than_tdma(short_sim1, tmp_path):
+    tdma = _run(short_sim1, tmp_path / "tdma", t_max=60.0, mac="tdma")
+    event = _run(short_sim1, tmp_path / "event", t_max=60.0, mac="event", event_threshold_m=3.0)
+    n_tdma = sum(len(_kind(log, "tx")) for log in tdma.values())
+    n_event = sum(len(_kind(log, "tx")) for log in event.values())
+    assert 4 <= n_event < n_tdma
+    for log in event.values():
+        end = _kind(log, "end")[-1]
+        assert end["mac"] == "event" and end["mac_triggers"].get("first") == 1
