@@ -1,0 +1,116 @@
+"""Table and trade-off figure of the comms_schemes experiment (issue 12).
+
+    python bench/comms_schemes_report.py runs/sweep-comms_schemes [--out docs/results/comms_schemes]
+
+Reads the sweep's results.csv (one row per run) and writes, per cell (mac x modem x predictor):
+``table.md`` (Markdown: runs, successes with the Wilson 95 % interval, final formation error,
+frames per vehicle-minute, peer error, NEES, collisions; mean and 95 % Student-t interval over
+seeds) and ``tradeoff.png``: final formation error against frames per vehicle-minute, each cell a
+point with 95 % intervals on both axes.
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import math
+from pathlib import Path
+
+from world.runtime.sweep import interval
+
+AXES = ("channel.mac", "channel.modem", "peers.predictor")
+MACS = ("broadcast", "tdma", "poll", "event")
+
+
+def _f(v):
+    try:
+        x = float(v)
+    except (TypeError, ValueError):
+        return None
+    return x if math.isfinite(x) else None
+
+
+def load(path: Path) -> list[dict]:
+    with open(path, newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+def cells(rows: list[dict]) -> dict[tuple, list[dict]]:
+    out: dict[tuple, list[dict]] = {}
+    for r in rows:
+        if r.get("status") != "completed":
+            continue
+        out.setdefault(tuple(r[a] for a in AXES), []).append(r)
+    return dict(sorted(out.items(), key=lambda kv: (MACS.index(kv[0][0]) if kv[0][0] in MACS else 9,
+                                                    kv[0][1], kv[0][2])))
+
+
+def stat(rs, key, binary=False):
+    return interval([_f(r.get(key)) for r in rs], binary)
+
+
+def fmt(m, lo, hi, n, digits=2):
+    if n == 0 or m != m:
+        return "-"
+    return f"{m:.{digits}f} [{lo:.{digits}f}, {hi:.{digits}f}]"
+
+
+def table(cs: dict[tuple, list[dict]]) -> str:
+    head = ("| mac | modem | predictor | runs | success | final formation error (f) | frames / vehicle-min "
+            "| peer error (m) | NEES mean | NEES steps in band | collisions |")
+    lines = [head, "|" + "---|" * 11]
+    for (mac, modem, pred), rs in cs.items():
+        ok = sum(1 for r in rs if _f(r.get("success")) == 1.0)
+        sm, slo, shi, _ = stat(rs, "success", True)
+        coll = sum(1 for r in rs if (_f(r.get("collisions")) or 0) > 0)
+        lines.append(
+            f"| {mac} | {modem} | {pred} | {len(rs)} | {ok}/{len(rs)} ({slo:.2f}-{shi:.2f}) | "
+            f"{fmt(*stat(rs, 'formation_error_final'), 3)} | {fmt(*stat(rs, 'msgs_per_vehicle_min'))} | "
+            f"{fmt(*stat(rs, 'peer_error_mean_m'))} | {fmt(*stat(rs, 'peer_nees_mean'))} | "
+            f"{fmt(*stat(rs, 'peer_nees_step_in_band_frac'))} | {coll}/{len(rs)} runs |")
+    return "\n".join(lines) + "\n"
+
+
+def figure(cs: dict[tuple, list[dict]], path: Path, title: str) -> None:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    markers = {"broadcast": "o", "tdma": "s", "poll": "^", "event": "D"}
+    colors = {"fsk80": "tab:red", "psk1000": "tab:blue", "psk5000": "tab:green", "ideal": "0.3"}
+    fig, ax = plt.subplots(figsize=(8.5, 5.5), layout="constrained")
+    for (mac, modem, pred), rs in cs.items():
+        xm, xlo, xhi, _ = stat(rs, "msgs_per_vehicle_min")
+        ym, ylo, yhi, _ = stat(rs, "formation_error_final")
+        if xm != xm or ym != ym:
+            continue
+        c = colors.get(modem, "k")
+        ax.errorbar([xm], [ym], xerr=[[xm - xlo], [xhi - xm]], yerr=[[ym - ylo], [yhi - ym]],
+                    fmt=markers.get(mac, "x"), color=c, mfc=c if pred == "intent" else "white",
+                    ms=8, capsize=3, lw=1, label=f"{mac}, {modem}, {pred}")
+    ax.axhline(0.15, color="0.5", ls="--", lw=1)
+    ax.text(ax.get_xlim()[1], 0.15, " sim1 success: < 0.15 f", va="bottom", ha="right", color="0.4", fontsize=8)
+    ax.set_xscale("log")
+    ax.set_xlabel("frames on the water per vehicle-minute (log)")
+    ax.set_ylabel("final formation error (f)")
+    ax.set_title(title + "\n(mean and 95 % interval over seeds; filled = intent, hollow = cv)")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=7, ncol=2, loc="upper right")
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("sweep", type=Path)
+    p.add_argument("--out", type=Path, default=Path("docs/results/comms_schemes"))
+    p.add_argument("--title", default="Simulation 1 over the acoustic medium")
+    a = p.parse_args(argv)
+    a.out.mkdir(parents=True, exist_ok=True)
+    cs = cells(load(a.sweep / "results.csv"))
+    (a.out / "table.md").write_text(table(cs))
+    figure(cs, a.out / "tradeoff.png", a.title)
+    print(table(cs))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
