@@ -25,8 +25,8 @@ def test_tdma_fleet_transmits_in_its_slots_without_collisions(short_sim1, tmp_pa
     slot = 8 * 25 / 80 + 300 / 1500 + 0.3            # 25-byte report at 80 bit/s: 3.0 s slot, 12 s cycle
     for vid, log in logs.items():
         tx = [r["t"] for r in _kind(log, "tx")]
-        starts = [vid * slot + k * 4 * slot for k in range(3)]
-        assert len(tx) == 3
+        starts = [s for s in (vid * slot + k * 4 * slot for k in range(4)) if s < 32.0 - 0.2]
+        assert len(tx) == len(starts) >= 2
         for t, s in zip(tx, starts):
             assert 0 <= t - s < 0.2 + 1e-9
         rx = _kind(log, "rx")

@@ -46,7 +46,7 @@ class PeerParams:
                                     "velocity is not extrapolated further than this past the last message")
     predictor: str = param("cv", "-", "issue 12",
                            "'cv' (constant velocity) or 'intent' (the sender's command, see peers.py)")
-    intent_accel_noise: float = param(0.02, "m/s^2/sqrt(Hz)", "design choice (tuned for NEES, README)",
+    intent_accel_noise: float = param(0.004, "m/s^2/sqrt(Hz)", "tuned: mean NEES ~2 on sim1, fsk80, tdma, seed 1",
                                       "white-noise acceleration density of the intent predictor's covariance")
 
     def __post_init__(self) -> None:
