@@ -64,7 +64,7 @@ def table(cs: dict[tuple, list[dict]]) -> str:
         coll = sum(1 for r in rs if (_f(r.get("collisions")) or 0) > 0)
         lines.append(
             f"| {mac} | {modem} | {pred} | {len(rs)} | {ok}/{len(rs)} ({slo:.2f}-{shi:.2f}) | "
-            f"{fmt(*stat(rs, 'formation_error_final'), 3)} | {fmt(*stat(rs, 'msgs_per_vehicle_min'))} | "
+            f"{fmt(*stat(rs, 'formation_error_final'), 3)} | {fmt(*stat(rs, 'messages_per_vehicle_minute'))} | "
             f"{fmt(*stat(rs, 'peer_error_mean_m'))} | {fmt(*stat(rs, 'peer_nees_mean'))} | "
             f"{fmt(*stat(rs, 'peer_nees_step_in_band_frac'))} | {coll}/{len(rs)} runs |")
     return "\n".join(lines) + "\n"
@@ -78,7 +78,7 @@ def figure(cs: dict[tuple, list[dict]], path: Path, title: str) -> None:
     colors = {"fsk80": "tab:red", "psk1000": "tab:blue", "psk5000": "tab:green", "ideal": "0.3"}
     fig, ax = plt.subplots(figsize=(8.5, 5.5), layout="constrained")
     for (mac, modem, pred), rs in cs.items():
-        xm, xlo, xhi, _ = stat(rs, "msgs_per_vehicle_min")
+        xm, xlo, xhi, _ = stat(rs, "messages_per_vehicle_minute")
         ym, ylo, yhi, _ = stat(rs, "formation_error_final")
         if xm != xm or ym != ym:
             continue

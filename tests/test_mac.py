@@ -150,3 +150,12 @@ def test_make_mac_from_channel_params_and_validation():
     for bad in ({"sound_speed_mps": 0.0}, {"poll_sigma_m": -1.0}, {"event_max_silence_s": math.nan}):
         with pytest.raises(ValueError):
             ChannelParams(**bad)
+
+
+def test_opportunity_is_a_side_effect_free_peek():
+    b = BroadcastMac(4.0)
+    assert b.opportunity(0.0) and b.opportunity(0.0)
+    assert b.want_send(0.0) == Send("report") and not b.opportunity(0.2) and b.opportunity(4.0)
+    t = TdmaMac(TdmaSchedule([0, 1], 1, 1.0, T))
+    assert [t.opportunity(x) for x in (0.0, 1.0, 1.2, 3.0)] == [False, True, False, True]
+    assert t.sent == {}

@@ -166,6 +166,7 @@ class VehicleAgent:
         self.peer_seq: dict[int, int] = {}          # last full seq decoded per peer (acoustic)
         self.peer_intent: dict[int, dict | None] = {}   # last intent block per peer (acoustic)
         self.ctrl = ControllerState()
+        self.cmd = None
         self.u_act = np.zeros(S.N_INPUTS)
         self.obstacles: list = []
         self.waypoint = np.asarray(scenario.mission.waypoint, float)
@@ -313,18 +314,20 @@ class VehicleAgent:
         f, parts = total_force(pos, vel, self.waypoint, self.obstacles, self.peers.positions(),
                                self.sc.guidance)
         cmd = condition(f, xh[S.U], xh[S.PSI], xh[S.R], self.sc.guidance)
+        self.cmd = cmd                        # this sample's command (for an intent block)
         u_act, self.ctrl = autopilot(xh, cmd, self.depth_c, self.ctrl, self.sc.control, self.plant)
         self.u_act = np.asarray(u_act, float)
 
         msg = None
         send = None
-        if not (self.modem is not None and self.modem.busy(t)):   # half-duplex: one frame at a time
+        if self._comms_faults and self.faults.tx_out(self.id, t):
+            if self.mac.opportunity(t):
+                self._count("tx_outage")         # the modem is off: nothing goes on the water
+        elif not (self.modem is not None and self.modem.busy(t)):   # half-duplex: one frame at a time
             send = self.mac.want_send(t, _MacInputs(self, pos))
         if send is not None:
             intent = self._intent(cmd, f, xh) if send.kind == "report" and self.send_intent else None
-            if self._comms_faults and self.faults.tx_out(self.id, t):
-                self._count("tx_outage")         # the modem is off: nothing goes on the water
-            elif self.acoustic:
+            if self.acoustic:
                 msg = self._send_frame(t, xh, vel, send, intent)
             else:
                 msg = self._send_estimate(t, xh, vel, send, intent)

@@ -142,6 +142,11 @@ class Mac:
     def want_send(self, t: float, inputs: MacInputs) -> Send | None:   # pragma: no cover - abstract
         raise NotImplementedError
 
+    def opportunity(self, t: float) -> bool:
+        """Whether the sample at ``t`` is a transmit opportunity (without deciding or changing
+        anything): the agent skips the MAC while its modem is off and counts the lost chances."""
+        return self.schedule.opportunity(t)
+
     def on_poll(self, t: float, requester: int, target: int) -> None:
         """A poll request was delivered to this vehicle (any MAC may hear one; only ``poll`` acts)."""
 
@@ -160,6 +165,9 @@ class BroadcastMac(Mac):
     def __init__(self, min_interval_s: float) -> None:
         super().__init__()
         self.schedule = SendSchedule(min_interval_s)
+
+    def opportunity(self, t: float) -> bool:
+        return self.schedule.due(t)
 
     def want_send(self, t: float, inputs: MacInputs | None = None) -> Send | None:
         if not self.schedule.due(t):
