@@ -49,7 +49,7 @@ def stat(rs, key, binary=False):
 
 
 def fmt(m, lo, hi, n, digits=2):
-    if n == 0 or m != m:
+    if n == 0 or math.isnan(m):
         return "-"
     return f"{m:.{digits}f} [{lo:.{digits}f}, {hi:.{digits}f}]"
 
@@ -60,7 +60,7 @@ def table(cs: dict[tuple, list[dict]]) -> str:
     lines = [head, "|" + "---|" * 11]
     for (mac, modem, pred), rs in cs.items():
         ok = sum(1 for r in rs if _f(r.get("success")) == 1.0)
-        sm, slo, shi, _ = stat(rs, "success", True)
+        _, slo, shi, _ = stat(rs, "success", True)
         coll = sum(1 for r in rs if (_f(r.get("collisions")) or 0) > 0)
         lines.append(
             f"| {mac} | {modem} | {pred} | {len(rs)} | {ok}/{len(rs)} ({slo:.2f}-{shi:.2f}) | "
@@ -80,7 +80,7 @@ def figure(cs: dict[tuple, list[dict]], path: Path, title: str) -> None:
     for (mac, modem, pred), rs in cs.items():
         xm, xlo, xhi, _ = stat(rs, "messages_per_vehicle_minute")
         ym, ylo, yhi, _ = stat(rs, "formation_error_final")
-        if xm != xm or ym != ym:
+        if math.isnan(xm) or math.isnan(ym):
             continue
         c = colors.get(modem, "k")
         ax.errorbar([xm], [ym], xerr=[[xm - xlo], [xhi - xm]], yerr=[[ym - ylo], [yhi - ym]],
