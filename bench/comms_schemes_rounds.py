@@ -35,7 +35,8 @@ def _with_seeds(text: str, seeds: list[int]) -> str:
 
 
 def _rank(results: Path) -> tuple[tuple, tuple]:
-    rows = [r for r in csv.DictReader(open(results, newline="")) if r["status"] == "completed"]
+    with open(results, newline="") as fh:
+        rows = [r for r in csv.DictReader(fh) if r["status"] == "completed"]
     cells: dict[tuple, list] = {}
     for r in rows:
         cells.setdefault(tuple(r[a] for a in AXES), []).append(r)
