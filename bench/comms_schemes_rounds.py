@@ -8,7 +8,8 @@ finished runs are skipped), so after any round all cells have the same seeds. Af
 ``--sim2-after`` rounds it picks from the sim1 results the best fsk80 cell and the worst cell
 (success rate, then mean final formation error) and runs Simulation 2 for both with
 ``--sim2-seeds`` seeds (``runs/sweep-comms_schemes_sim2``). No new round starts after ``--until``
-(UTC, HH:MM); the last call rewrites results.csv / summary.csv over the seeds finished by all cells.
+(UTC, HH:MM). ``--broadcast-seeds N`` keeps the broadcast cells to the first N rounds. Each round
+rewrites results.csv / summary.csv over the runs of its plan (the seeds so far).
 """
 from __future__ import annotations
 
@@ -32,6 +33,10 @@ def _now() -> dt.datetime:
 
 def _with_seeds(text: str, seeds: list[int]) -> str:
     return re.sub(r"(?m)^seeds = \[.*\]$", f"seeds = {seeds}", text, count=1)
+
+
+def _without_broadcast(text: str) -> str:
+    return re.sub(r'(?m)^channel\.mac = \["broadcast", ', 'channel.mac = [', text, count=1)
 
 
 def _rank(results: Path) -> tuple[tuple, tuple]:
@@ -80,6 +85,10 @@ def main(argv=None) -> int:
     ap.add_argument("--rounds", type=int, default=10)
     ap.add_argument("--sim2-after", type=int, default=2)
     ap.add_argument("--sim2-seeds", type=int, default=3)
+    ap.add_argument("--sim2-worst-seeds", type=int, default=1)
+    ap.add_argument("--broadcast-seeds", type=int, default=10,
+                    help="broadcast cells only in the first N rounds (on a physical modem every "
+                         "vehicle sends in step: every frame is lost to half-duplex, a blind fleet)")
     a = ap.parse_args(argv)
     hh, mm = map(int, a.until.split(":"))
     until = _now().replace(hour=hh, minute=mm, second=0, microsecond=0)
@@ -91,14 +100,18 @@ def main(argv=None) -> int:
             print(f"rounds: {_now():%H:%M} past {a.until}: no round {k}", flush=True)
             break
         p = a.out / "experiment.round.toml"
-        p.write_text(_with_seeds(text, [*done, k]))
+        body = _with_seeds(text, [*done, k])
+        p.write_text(body if k <= a.broadcast_seeds else _without_broadcast(body))
         rc = run_sweep(p, a.out, a.jobs)
         if rc == 130:
             return rc
         done.append(k)
         if k == a.sim2_after and a.sim2_seeds > 0:
             best, worst = _rank(a.out / "results.csv")
-            if _sim2({"best": best, "worst": worst}, list(range(1, a.sim2_seeds + 1)), a.out, a.jobs) == 130:
+            if _sim2({"best": best}, list(range(1, a.sim2_seeds + 1)), a.out, a.jobs) == 130:
+                return 130
+            if a.sim2_worst_seeds > 0 and _sim2({"worst": worst}, list(range(1, a.sim2_worst_seeds + 1)),
+                                               a.out, a.jobs) == 130:
                 return 130
     print(f"rounds: seeds finished by every cell: {done}", flush=True)
     return 0
