@@ -2,7 +2,7 @@
 
     python bench/comms_schemes_report.py runs/sweep-comms_schemes [--out docs/results/comms_schemes]
 
-Reads the sweep's results.csv (one row per run) and writes, per cell (mac x modem x predictor):
+Reads every finished run folder of the sweep and writes, per cell (mac x modem x predictor):
 ``table.md`` (Markdown: runs, successes with the Wilson 95 % interval, final formation error,
 frames per vehicle-minute, peer error, NEES, collisions; mean and 95 % Student-t interval over
 seeds) and ``tradeoff.png``: final formation error against frames per vehicle-minute, each cell a
@@ -11,8 +11,9 @@ point with 95 % intervals on both axes.
 from __future__ import annotations
 
 import argparse
-import csv
+import json
 import math
+import re
 from pathlib import Path
 
 from world.runtime.sweep import interval
@@ -29,9 +30,24 @@ def _f(v):
     return x if math.isfinite(x) else None
 
 
-def load(path: Path) -> list[dict]:
-    with open(path, newline="") as fh:
-        return list(csv.DictReader(fh))
+SLUG = re.compile(r"^mac-(?P<mac>\w+?)_modem-(?P<modem>\w+?)_predictor-(?P<pred>\w+?)-s(?P<seed>\d+)")
+
+
+def load(sweep: Path) -> list[dict]:
+    """One row per finished run folder of the sweep (``runs/<slug>/metrics.json``), whatever plan
+    each round had: the cell from the folder name, the scalars from the metrics."""
+    rows = []
+    for d in sorted((sweep / "runs").iterdir()):
+        m = SLUG.match(d.name)
+        mf = d / "metrics.json"
+        if not m or not mf.exists():
+            continue
+        met = json.loads(mf.read_text())
+        row = {"channel.mac": m["mac"], "channel.modem": m["modem"], "peers.predictor": m["pred"],
+               "seed": int(m["seed"]), "status": met.get("status")}
+        row.update(met.get("scalars", {}))
+        rows.append(row)
+    return rows
 
 
 def cells(rows: list[dict]) -> dict[tuple, list[dict]]:
@@ -105,7 +121,7 @@ def main(argv=None) -> int:
     p.add_argument("--title", default="Simulation 1 over the acoustic medium")
     a = p.parse_args(argv)
     a.out.mkdir(parents=True, exist_ok=True)
-    cs = cells(load(a.sweep / "results.csv"))
+    cs = cells(load(a.sweep))
     (a.out / "table.md").write_text(table(cs))
     figure(cs, a.out / "tradeoff.png", a.title)
     print(table(cs))

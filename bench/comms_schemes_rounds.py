@@ -14,13 +14,13 @@ rewrites results.csv / summary.csv over the runs of its plan (the seeds so far).
 from __future__ import annotations
 
 import argparse
-import csv
 import datetime as dt
 import re
 import sys
 from pathlib import Path
 
-from world.runtime.sweep import run_sweep
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from world.runtime.sweep import run_sweep  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 EXP = ROOT / "config" / "experiments" / "comms_schemes.toml"
@@ -39,19 +39,18 @@ def _without_broadcast(text: str) -> str:
     return re.sub(r'(?m)^channel\.mac = \["broadcast", ', 'channel.mac = [', text, count=1)
 
 
-def _rank(results: Path) -> tuple[tuple, tuple]:
-    with open(results, newline="") as fh:
-        rows = [r for r in csv.DictReader(fh) if r["status"] == "completed"]
-    cells: dict[tuple, list] = {}
-    for r in rows:
-        cells.setdefault(tuple(r[a] for a in AXES), []).append(r)
+def _rank(sweep: Path) -> tuple[tuple, tuple]:
+    """(best fsk80 cell, worst cell) of the sim1 runs so far: success rate, then mean final
+    formation error."""
+    from comms_schemes_report import cells, load
+    cs = cells(load(sweep))
 
     def score(rs):
-        succ = sum(float(r["success"] or 0) for r in rs) / len(rs)
-        fe = [float(r["formation_error_final"]) for r in rs if r["formation_error_final"]]
+        succ = sum(1.0 for r in rs if r.get("success") in (True, 1, "1", "True")) / len(rs)
+        fe = [float(r["formation_error_final"]) for r in rs if r.get("formation_error_final") is not None]
         return (succ, -(sum(fe) / len(fe)) if fe else -9.9)
-    ranked = sorted(cells, key=lambda c: score(cells[c]))
-    best_fsk = max((c for c in cells if c[1] == "fsk80"), key=lambda c: score(cells[c]))
+    ranked = sorted(cs, key=lambda c: score(cs[c]))
+    best_fsk = max((c for c in cs if c[1] == "fsk80"), key=lambda c: score(cs[c]))
     return best_fsk, ranked[0]
 
 
@@ -107,7 +106,7 @@ def main(argv=None) -> int:
             return rc
         done.append(k)
         if k == a.sim2_after and a.sim2_seeds > 0:
-            best, worst = _rank(a.out / "results.csv")
+            best, worst = _rank(a.out)
             if _sim2({"best": best}, list(range(1, a.sim2_seeds + 1)), a.out, a.jobs) == 130:
                 return 130
             if a.sim2_worst_seeds > 0 and _sim2({"worst": worst}, list(range(1, a.sim2_worst_seeds + 1)),
