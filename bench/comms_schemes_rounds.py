@@ -20,7 +20,7 @@ import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from world.runtime.sweep import run_sweep  # noqa: E402
+from world.runtime.sweep import run_sweep
 
 ROOT = Path(__file__).resolve().parents[1]
 EXP = ROOT / "config" / "experiments" / "comms_schemes.toml"
