@@ -26,6 +26,7 @@ on itself exactly the prediction its peers hold of it (the ``event`` MAC).
 from __future__ import annotations
 
 import cmath
+import itertools
 import dataclasses
 import math
 from dataclasses import dataclass
@@ -147,7 +148,7 @@ def intent_track(intent: Intent, tau: float, limits: Limits) -> tuple[complex, f
     tau = max(float(tau), 0.0)
     cuts = sorted({0.0, min(tau_u, tau), min(tau_h, tau), tau})
     z = 0j
-    for s0, s1 in zip(cuts[:-1], cuts[1:]):
+    for s0, s1 in itertools.pairwise(cuts):
         u_s = u0 + a * min(s0, tau_u)                      # speed at the piece's start
         psi_s = float(intent.heading) + w * min(s0, tau_h)
         z += _segment(u_s, a if s0 < tau_u else 0.0, psi_s, w if s0 < tau_h else 0.0, s1 - s0)
