@@ -26,8 +26,8 @@ on itself exactly the prediction its peers hold of it (the ``event`` MAC).
 from __future__ import annotations
 
 import cmath
-import itertools
 import dataclasses
+import itertools
 import math
 from dataclasses import dataclass
 from typing import NamedTuple
