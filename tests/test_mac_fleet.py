@@ -59,3 +59,24 @@ def test_event_fleet_sends_fewer_reports_than_tdma(short_sim1, tmp_path):
     for log in event.values():
         end = _kind(log, "end")[-1]
         assert end["mac"] == "event" and end["mac_triggers"].get("first") == 1
+
+
+@pytest.mark.system
+def test_poll_and_intent_zenoh_lockstep_equals_inprocess(short_sim1, tmp_path):
+    """Poll requests, answers and intent blocks cross real processes over zenoh and give the
+    in-process run bit for bit (psk1000: short slots, so 20 s hold several poll rounds)."""
+    from fleet_util import max_difference, trajectories
+    from world.analysis.rundata import load_run
+    from world.runtime.launcher import launch
+    sc = short_sim1.replace_block("world", t_max_s=20.0).replace_block("clock", tick_s=0.2)
+    sc = sc.replace_block("channel", modem="psk1000", mac="poll").replace_block("peers", predictor="intent")
+    rec = launch(sc, tmp_path / "zenoh", quiet=True, inherit_signals=False)
+    run_inprocess(sc, tmp_path / "inproc")
+    assert rec["status"] == "completed", rec
+    a, c = trajectories(tmp_path / "zenoh"), trajectories(tmp_path / "inproc")
+    assert max_difference(a, c) == 0.0
+    tx = [{v: [(r["t"], r["frame"], r.get("target")) for r in pl.by_kind["tx"]]
+           for v, pl in load_run(d).vehicles.items()} for d in (tmp_path / "zenoh", tmp_path / "inproc")]
+    assert tx[0] == tx[1]
+    kinds = {f for rows in tx[0].values() for _, f, _ in rows}
+    assert kinds == {"poll", "report"}
