@@ -30,7 +30,9 @@ def _f(v):
     return x if math.isfinite(x) else None
 
 
-SLUG = re.compile(r"^mac-(?P<mac>\w+?)_modem-(?P<modem>\w+?)_predictor-(?P<pred>\w+?)-s(?P<seed>\d+)")
+PAIR = re.compile(r"(mac|modem|predictor)-([a-z0-9]+)")
+SEED = re.compile(r"-s(\d+)$")
+NAMES = {"mac": "channel.mac", "modem": "channel.modem", "predictor": "peers.predictor"}
 
 
 def load(sweep: Path) -> list[dict]:
@@ -38,13 +40,14 @@ def load(sweep: Path) -> list[dict]:
     each round had: the cell from the folder name, the scalars from the metrics."""
     rows = []
     for d in sorted((sweep / "runs").iterdir()):
-        m = SLUG.match(d.name)
+        pairs = dict(PAIR.findall(d.name))
+        seed = SEED.search(d.name)
         mf = d / "metrics.json"
-        if not m or not mf.exists():
+        if set(pairs) != set(NAMES) or not seed or not mf.exists():
             continue
         met = json.loads(mf.read_text())
-        row = {"channel.mac": m["mac"], "channel.modem": m["modem"], "peers.predictor": m["pred"],
-               "seed": int(m["seed"]), "status": met.get("status")}
+        row = {NAMES[k]: v for k, v in pairs.items()}
+        row.update(seed=int(seed[1]), status=met.get("status"))
         row.update(met.get("scalars", {}))
         rows.append(row)
     return rows
