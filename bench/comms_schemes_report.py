@@ -106,15 +106,36 @@ def figure(cs: dict[tuple, list[dict]], path: Path, title: str) -> None:
                     fmt=markers.get(mac, "x"), color=c, mfc=c if pred == "intent" else "white",
                     ms=8, capsize=3, lw=1, label=f"{mac}, {modem}, {pred}")
     ax.axhline(0.15, color="0.5", ls="--", lw=1)
-    ax.text(ax.get_xlim()[1], 0.15, " sim1 success: < 0.15 f", va="bottom", ha="right", color="0.4", fontsize=8)
+    ax.text(ax.get_xlim()[0], 0.15, " sim1 success needs < 0.15 f", va="bottom", ha="left", color="0.4",
+            fontsize=8)
     ax.set_xscale("log")
     ax.set_xlabel("frames on the water per vehicle-minute (log)")
     ax.set_ylabel("final formation error (f)")
     ax.set_title(title + "\n(mean and 95 % interval over seeds; filled = intent, hollow = cv)")
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=7, ncol=2, loc="upper right")
+    ax.legend(fontsize=7, ncol=2, loc="best")
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def sim2_table(dirs: list[Path]) -> str:
+    """Simulation 2 runs of the chosen cells (folders ``OUT_sim2_<label>/runs/base-s<seed>``)."""
+    lines = ["| cell | seed | success (sim2) | collisions | min clearance (m) | min separation (m) | "
+             "final formation error (f) | frames / vehicle-min |", "|" + "---|" * 8]
+    for d in dirs:
+        over = re.findall(r'(?m)^(channel\.mac|channel\.modem|peers\.predictor) = "(\w+)"',
+                          (d / "experiment.toml").read_text()) if (d / "experiment.toml").exists() else []
+        cell = ", ".join(v for _, v in over) or d.name
+        for r in sorted((d / "runs").glob("base-s*"), key=lambda p: int(p.name.split("-s")[-1])):
+            mf = r / "metrics.json"
+            if not mf.exists():
+                continue
+            sc = json.loads(mf.read_text()).get("scalars", {})
+            f = lambda k, n=2: "-" if sc.get(k) is None else f"{float(sc[k]):.{n}f}"
+            lines.append(f"| {cell} | {r.name.split('-s')[-1]} | {'yes' if sc.get('success_sim2') else 'no'} | "
+                         f"{sc.get('collisions', '-')} | {f('min_clearance_m', 1)} | {f('min_separation_m', 1)} | "
+                         f"{f('formation_error_final', 3)} | {f('messages_per_vehicle_minute')} |")
+    return "\n".join(lines) + "\n"
 
 
 def main(argv=None) -> int:
@@ -128,6 +149,10 @@ def main(argv=None) -> int:
     (a.out / "table.md").write_text(table(cs))
     figure(cs, a.out / "tradeoff.png", a.title)
     print(table(cs))
+    sim2 = sorted(a.sweep.parent.glob(a.sweep.name + "_sim2_*"))
+    if sim2:
+        (a.out / "sim2.md").write_text(sim2_table(sim2))
+        print(sim2_table(sim2))
     return 0
 
 
