@@ -7,9 +7,10 @@ cell with as many seeds as possible (issue 12).
 Round k runs every cell of ``config/experiments/comms_schemes.toml`` for seed k: the fsk80 cells
 first (the issue's targets), the broadcast cells last and only in the first ``--broadcast-seeds``
 rounds (on a physical modem the broadcast MAC keeps every vehicle in step, so every frame is lost to
-half-duplex: a blind fleet whatever the predictor). When round ``--sim2-after`` is complete, the
-best fsk80 cell and the worst cell (success rate, then mean final formation error) are queued
-first for Simulation 2 (``OUT_sim2_best``, ``OUT_sim2_worst``). No run starts after ``--until``
+half-duplex: a blind fleet whatever the predictor). When the fsk80 cells of round ``--sim2-after``
+are done, Simulation 2 of the best fsk80 cell (success rate, then mean final formation error) goes
+to the front of the queue, and that of the worst cell so far after the rest of that round
+(``OUT_sim2_best``, ``OUT_sim2_worst``). No run starts after ``--until``
 (UTC HH:MM); runs in progress finish. A run folder holding completed metrics is skipped, so the
 command resumes. Each run is ``world.runtime.sweep.execute`` with the in-process runner, one run
 per worker process (threads would share one GIL).
@@ -37,7 +38,7 @@ MAC_ORDER = ("tdma", "event", "poll", "broadcast")
 
 
 def _now() -> dt.datetime:
-    return dt.datetime.now(dt.timezone.utc)
+    return dt.datetime.now(dt.UTC)
 
 
 def _with_seeds(text: str, seeds: list[int]) -> str:
@@ -60,12 +61,18 @@ def run_one(exp_text: str, slug: str, out: str) -> tuple[str, str]:
     Never raises (an exception comes back as its text: some do not pickle)."""
     try:
         return _run_one(exp_text, slug, out)
-    except Exception as exc:
+    except Exception as exc:  # noqa: BLE001
         return slug, f"error {type(exc).__name__}: {exc}"
 
 
 def _run_one(exp_text: str, slug: str, out: str) -> tuple[str, str]:
-    from world.runtime.sweep import completed_metrics, execute, inprocess_runner, load_experiment, plan
+    from world.runtime.sweep import (
+        completed_metrics,
+        execute,
+        inprocess_runner,
+        load_experiment,
+        plan,
+    )
     with tempfile.TemporaryDirectory() as d:
         p = Path(d) / "experiment.toml"
         p.write_text(exp_text)
@@ -131,10 +138,16 @@ def main(argv=None) -> int:
     (out / "experiment.toml").write_text(a.experiment.read_text())
     queue: list[tuple[tuple[str, str, str], int]] = []     # (task, round; 0 = sim2)
     for k in range(1, a.rounds + 1):
-        queue += [(t, k) for t in sim1_tasks(out, k, k <= a.broadcast_seeds, a.experiment)]
+        tasks = sim1_tasks(out, k, k <= a.broadcast_seeds, a.experiment)
+        if k == 1:   # round 1: the broadcast cells after every other cell of the round
+            tasks.sort(key=lambda t: "mac-broadcast" in t[1])
+        queue += [(t, k) for t in tasks]
     left = {k: sum(1 for _, r in queue if r == k) for k in range(1, a.rounds + 1)}
+    # Simulation 2 is queued as soon as the fsk80 cells (broadcast aside) of round a.sim2_after are done
+    trigger = {t[1] for t, r in queue if r == a.sim2_after and "modem-fsk80" in t[1]
+               and "mac-broadcast" not in t[1]}
     sim2_done = a.sim2_seeds <= 0
-    log = lambda msg: print(f"{_now():%H:%M:%S} rounds: {msg}", flush=True)   # noqa: E731
+    log = lambda msg: print(f"{_now():%H:%M:%S} rounds: {msg}", flush=True)
     pool = ProcessPoolExecutor(max_workers=a.jobs, mp_context=mp.get_context("spawn"))
     running: dict = {}
     try:
@@ -149,20 +162,24 @@ def main(argv=None) -> int:
                 task, k = running.pop(fut)
                 try:
                     slug, status = fut.result()
-                except Exception as exc:          # a worker crash is a failed run, not the end
+                except Exception as exc:  # noqa: BLE001 - a worker crash is a failed run, not the end
                     slug, status = task[1], f"error {type(exc).__name__}: {exc}"
                 log(f"{Path(task[2]).name}/{slug}: {status} (round {k or 'sim2'}; {len(queue)} queued)")
                 if k:
                     left[k] -= 1
-                if not sim2_done and k and left.get(a.sim2_after, 0) == 0:
+                    if k == a.sim2_after:
+                        trigger.discard(slug)
+                if not sim2_done and k and not trigger:
                     sim2_done = True
                     best, worst = rank(out)
-                    log(f"sim2: best fsk80 cell {best}, worst cell {worst}")
-                    extra = sim2_tasks(out, "best", best, list(range(1, a.sim2_seeds + 1)), a.experiment)
+                    log(f"sim2: best fsk80 cell {best} first; worst cell so far {worst} after round "
+                        f"{a.sim2_after}")
+                    queue[:0] = [(t, 0) for t in sim2_tasks(out, "best", best, list(range(1, a.sim2_seeds + 1)),
+                                                            a.experiment)]
                     if a.sim2_worst_seeds > 0:
-                        extra += sim2_tasks(out, "worst", worst, list(range(1, a.sim2_worst_seeds + 1)),
-                                            a.experiment)
-                    queue[:0] = [(t, 0) for t in extra]
+                        at = next((i for i, (_, r) in enumerate(queue) if r > a.sim2_after), len(queue))
+                        queue[at:at] = [(t, 0) for t in sim2_tasks(
+                            out, "worst", worst, list(range(1, a.sim2_worst_seeds + 1)), a.experiment)]
             if _now() >= until and queue:
                 log(f"past {a.until}: {len(queue)} runs not started")
                 queue.clear()
