@@ -75,7 +75,7 @@ def fmt(m, lo, hi, n, digits=2):
 
 def table(cs: dict[tuple, list[dict]]) -> str:
     head = ("| mac | modem | predictor | runs | success | final formation error (f) | frames / vehicle-min "
-            "| peer error (m) | NEES mean | NEES steps in band | collisions |")
+            "| peer error (m) | NEES mean | NEES: steps in band / samples in band | collisions |")
     lines = [head, "|" + "---|" * 11]
     for (mac, modem, pred), rs in cs.items():
         ok = sum(1 for r in rs if _f(r.get("success")) == 1.0)
@@ -85,7 +85,8 @@ def table(cs: dict[tuple, list[dict]]) -> str:
             f"| {mac} | {modem} | {pred} | {len(rs)} | {ok}/{len(rs)} ({slo:.2f}-{shi:.2f}) | "
             f"{fmt(*stat(rs, 'formation_error_final'), 3)} | {fmt(*stat(rs, 'messages_per_vehicle_minute'))} | "
             f"{fmt(*stat(rs, 'peer_error_mean_m'))} | {fmt(*stat(rs, 'peer_nees_mean'))} | "
-            f"{fmt(*stat(rs, 'peer_nees_step_in_band_frac'))} | {coll}/{len(rs)} runs |")
+            f"{fmt(*stat(rs, 'peer_nees_step_in_band_frac'))} / {fmt(*stat(rs, 'peer_nees_sample_in_band_frac'))} | "
+            f"{coll}/{len(rs)} runs |")
     return "\n".join(lines) + "\n"
 
 
