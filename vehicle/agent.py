@@ -40,10 +40,10 @@ from comms.acoustic.modems import preset
 from comms.channel import Delivery as LinkDelivery
 from comms.channel import Link
 from comms.messages import Estimate, Frame
+from config.angles import wrap_angle
 from config.seeding import rng
 from vehicle import state as S
 from vehicle.control import ControllerState, autopilot
-from vehicle.dynamics import derivative
 from vehicle.estimation import SPUKF
 from vehicle.guidance.conditioning import condition
 from vehicle.guidance.field import total_force
@@ -66,10 +66,6 @@ def ground_velocity(x: np.ndarray) -> np.ndarray:
     """Horizontal over-ground velocity (NED) from body velocities and heading (level flight)."""
     c, s = math.cos(x[S.PSI]), math.sin(x[S.PSI])
     return np.array([x[S.U] * c - x[S.V] * s, x[S.U] * s + x[S.V] * c])
-
-
-def _wrap(a: float) -> float:
-    return (a + math.pi) % (2 * math.pi) - math.pi
 
 
 def intent_from_report(dec: dict) -> Intent | None:
@@ -169,6 +165,7 @@ class VehicleAgent:
         self.peer_intent: dict[int, dict | None] = {}   # last intent block per peer (acoustic)
         self.ctrl = ControllerState()
         self.cmd = None
+        self.rotor_state = None  # the guidance rotor's circulation sides (hysteresis), state in/out
         self.u_act = np.zeros(S.N_INPUTS)
         self.obstacles: list = []
         self.waypoint = np.asarray(scenario.mission.waypoint, float)
@@ -314,7 +311,8 @@ class VehicleAgent:
         pos = xh[S.X:S.Z]
         vel = ground_velocity(xh)
         f, parts = total_force(pos, vel, self.waypoint, self.obstacles, self.peers.positions(),
-                               self.sc.guidance)
+                               self.sc.guidance, rotor_state=self.rotor_state)
+        self.rotor_state = parts.rotor_state
         cmd = condition(f, xh[S.U], xh[S.PSI], xh[S.R], self.sc.guidance)
         self.cmd = cmd                        # this sample's command (for an intent block)
         u_act, self.ctrl = autopilot(xh, cmd, self.depth_c, self.ctrl, self.sc.control, self.plant)
@@ -335,18 +333,20 @@ class VehicleAgent:
                 msg = self._send_estimate(t, xh, vel, send, intent)
 
         if self.k_sample % self.sc.logging.step_every == 0:
+            pids = self.peers.ids()
             self.log("step", t=t, x=self.x, xhat=xh, Pdiag=np.diag(self.ukf.P), y=y, u=self.u_act,
+                     Pxy=float(self.ukf.P[S.X, S.Y]),
                      cmd=(cmd.udot_c, cmd.u_c, cmd.r_c, cmd.psi_c), force=f,
-                     peers=self.peers.ids(), peer_pos=self.peers.positions(),
-                     peer_var=[float(np.trace(self.peers.beliefs[p].cov[:2, :2])) for p in self.peers.ids()],
+                     peers=pids, peer_pos=self.peers.positions(),
+                     peer_var=[float(np.trace(self.peers.beliefs[p].cov[:2, :2])) for p in pids],
+                     # believed position covariance of each peer (xx, xy, yy): the viewer's ellipses
                      peer_cov=[(float(c[0, 0]), float(c[0, 1]), float(c[1, 1]))
-                               for c in (self.peers.beliefs[p].cov for p in self.peers.ids())],
-                     peer_age=[t - self.peers.beliefs[p].t_source for p in self.peers.ids()],
+                               for c in (self.peers.beliefs[p].cov for p in pids)],
+                     peer_age=[t - self.peers.beliefs[p].t_source for p in pids],
                      used=getattr(report, "used", None), gated=getattr(report, "gated", None),
                      nobs=len(self.obstacles))
 
-        xn = rk4_step(lambda x, u: derivative(x, u, self.plant), self.x, self.u_act, self.T,
-                      substeps=self.plant_substeps)
+        xn = rk4_step(self.plant.rhs, self.x, self.u_act, self.T, substeps=self.plant_substeps)
         self.x = self.proc.apply(xn)
         self.ukf.predict(self.u_act)
         self.k_sample += 1
@@ -378,7 +378,7 @@ class VehicleAgent:
             f_par, f_perp = f[0] * c + f[1] * s_, -f[0] * s_ + f[1] * c
             threshold = g.park_force * g.unpark_factor if u < g.rest_speed else g.park_force
             parking = bool(math.hypot(f_par + g.damping * u, f_perp) < threshold)
-        return {"u_c": float(cmd.u_c), "psi_c": float(_wrap(cmd.psi_c)), "r_c": float(cmd.r_c),
+        return {"u_c": float(cmd.u_c), "psi_c": float(wrap_angle(cmd.psi_c)), "r_c": float(cmd.r_c),
                 "parking": parking}
 
     def report_payload(self, t: float, xh: np.ndarray, vel: np.ndarray, intent: dict | None = None) -> bytes:
@@ -422,7 +422,7 @@ class VehicleAgent:
         block = () if intent is None else (intent["u_c"], intent["psi_c"], intent["r_c"],
                                            1.0 if intent["parking"] else 0.0)
         msg = Estimate(sender=self.id, seq=self.seq, t=t, pos=tuple(float(v) for v in xh[S.X:S.PHI]),
-                       vel=(float(vel[0]), float(vel[1])), heading=float(_wrap(xh[S.PSI])),
+                       vel=(float(vel[0]), float(vel[1])), heading=float(wrap_angle(xh[S.PSI])),
                        speed=float(xh[S.U]), cov=tuple(float(v) for v in cov.ravel()),
                        tx_pos=(float(self.x[S.X]), float(self.x[S.Y])), intent=block,
                        poll=-1 if send.kind == "report" else int(send.target))
