@@ -25,7 +25,6 @@ import multiprocessing as mp
 import re
 import sys
 import tempfile
-import threading
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from pathlib import Path
 
@@ -65,23 +64,40 @@ def run_one(exp_text: str, slug: str, out: str) -> tuple[str, str]:
         return slug, f"error {type(exc).__name__}: {exc}"
 
 
+def _completed(run_dir: Path) -> bool:
+    import json
+    try:
+        return json.loads((run_dir / "metrics.json").read_text()).get("status") == "completed"
+    except (OSError, ValueError):
+        return False
+
+
 def _run_one(exp_text: str, slug: str, out: str) -> tuple[str, str]:
-    from world.runtime.sweep import (
-        completed_metrics,
-        execute,
-        inprocess_runner,
-        load_experiment,
-        plan,
-    )
+    import shutil
+
+    from world.analysis.metrics import compute_metrics, write_metrics
+    from world.runtime.sweep import load_experiment, plan, run_here
     with tempfile.TemporaryDirectory() as d:
         p = Path(d) / "experiment.toml"
         p.write_text(exp_text)
         spec = next(s for s in plan(load_experiment(p)) if s.slug == slug)
     run_dir = Path(out) / "runs" / slug
-    if completed_metrics(run_dir) is not None:
+    if _completed(run_dir):
         return slug, "skipped"
-    res = execute(spec, run_dir, inprocess_runner(threading.Event()))
-    return slug, res.status
+    if run_dir.exists():
+        shutil.rmtree(run_dir)        # a stale partial run: its logs would be appended to
+    run_dir.mkdir(parents=True)
+    try:
+        record = run_here(spec.scenario, run_dir) or {}
+    except Exception as exc:  # noqa: BLE001 - a failing run is a result, not the end
+        record = {"status": "failed", "error": f"{type(exc).__name__}: {exc}"}
+    status = str(record.get("status", "failed"))
+    metrics = compute_metrics(run_dir)
+    if metrics.get("status") != status:
+        metrics["status"] = status
+        metrics.setdefault("run", {})["error"] = record.get("error")
+        write_metrics(run_dir, metrics)
+    return slug, status
 
 
 def sim1_tasks(out: Path, k: int, broadcast: bool, exp: Path = EXP) -> list[tuple[str, str, str]]:
