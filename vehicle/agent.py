@@ -314,7 +314,7 @@ class VehicleAgent:
                                self.sc.guidance, rotor_state=self.rotor_state)
         self.rotor_state = parts.rotor_state
         cmd = condition(f, xh[S.U], xh[S.PSI], xh[S.R], self.sc.guidance)
-        self.cmd = cmd                        # this sample's command (for an intent block)
+        self.cmd = cmd  # type: ignore[assignment]  # this sample's command (for an intent block)
         u_act, self.ctrl = autopilot(xh, cmd, self.depth_c, self.ctrl, self.sc.control, self.plant)
         self.u_act = np.asarray(u_act, float)
 
@@ -351,7 +351,7 @@ class VehicleAgent:
         self.ukf.predict(self.u_act)
         self.k_sample += 1
         self.t = self.k_sample * self.T
-        return msg
+        return msg  # type: ignore[return-value]
 
     def _own_cov(self, xh: np.ndarray) -> np.ndarray:
         """4x4 covariance of the own [x, y, vx, vy] estimate (what a report carries)."""
