@@ -132,7 +132,8 @@ def sim2_table(dirs: list[Path]) -> str:
             if not mf.exists():
                 continue
             sc = json.loads(mf.read_text()).get("scalars", {})
-            f = lambda k, n=2: "-" if sc.get(k) is None else f"{float(sc[k]):.{n}f}"
+            def f(k, n=2, sc=sc):
+                return "-" if sc.get(k) is None else f"{float(sc[k]):.{n}f}"
             lines.append(f"| {cell} | {r.name.split('-s')[-1]} | {'yes' if sc.get('success_sim2') else 'no'} | "
                          f"{sc.get('collisions', '-')} | {f('min_clearance_m', 1)} | {f('min_separation_m', 1)} | "
                          f"{f('formation_error_final', 3)} | {f('messages_per_vehicle_minute')} |")

@@ -1,7 +1,9 @@
+import math
+
 import numpy as np
 import pytest
 
-from vehicle.peers import PeerParams, PeerTable
+from vehicle.peers import Intent, Limits, PeerParams, PeerTable, intent_track
 
 
 def _table():
@@ -57,9 +59,6 @@ def test_params_validate():
 
 
 # --- intent predictor (issue 12) -------------------------------------------------------------------
-import math
-
-from vehicle.peers import Intent, Limits, intent_track
 
 LIM = Limits(udot_max=0.05, r_max=0.1)
 
