@@ -62,6 +62,19 @@ class ChannelParams:
                            '"ber": PER = 1 - (1 - BER)^bits; "threshold": lost below snr_threshold_db')
     snr_threshold_db: float = param(8.0, "dB", "ns-3 UanPhyPerGenDefault Threshold",
                                     'SNR below which a frame is lost (per_model = "threshold")')
+    # -- medium access (comms/acoustic/mac.py, issue 12 part B) ----------------------------------
+    tdma_guard_s: float = param(0.3, "s", "DESERT sea-trial script, EvoLogics, 12 s frame of 4 slots "
+                                "(ACOUSTIC-NOTES)", "guard time at the end of each TDMA slot (>= T)")
+    tdma_max_range_m: float = param(300.0, "m", "ACOUSTIC-NOTES worked example (4 vehicles ~300 m apart)",
+                                    "largest sender-receiver distance a TDMA slot budgets propagation for")
+    poll_sigma_m: float = param(3.0, "m", "design choice (0.1 f, f = 30 m)",
+                                "poll: request a report when a peer belief's position sigma "
+                                "(sqrt trace of its 2x2 covariance) exceeds this")
+    event_threshold_m: float = param(2.0, "m", "design choice",
+                                     "event: report when the peers' prediction of this vehicle is "
+                                     "further than this from its own estimate")
+    event_max_silence_s: float = param(30.0, "s", "design choice (half of peers.silence_s)",
+                                       "event: report at least this often")
 
     def __post_init__(self) -> None:
         for name in ("loss_prob", "burst_length", "delay_s", "jitter_s", "range_m", "min_interval_s"):
@@ -101,6 +114,13 @@ class ChannelParams:
                              f"({self.range_m}): a sender heard is a sender that interferes")
         if self.spreading_k < 0 or self.wind_mps < 0 or not 0.0 <= self.shipping <= 1.0:
             raise ValueError("spreading_k and wind_mps must be >= 0 and shipping in [0, 1]")
+        for name in ("tdma_guard_s", "tdma_max_range_m", "poll_sigma_m", "event_threshold_m",
+                     "event_max_silence_s"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                raise ValueError(f"{name} must be a finite number, got {v!r}")
+            if v < 0 or (v == 0 and name != "tdma_guard_s"):
+                raise ValueError(f"{name} must be > 0, got {v!r}")
 
     @property
     def physical(self) -> bool:

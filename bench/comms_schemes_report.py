@@ -1,0 +1,162 @@
+"""Table and trade-off figure of the comms_schemes experiment (issue 12).
+
+    python bench/comms_schemes_report.py runs/sweep-comms_schemes [--out docs/results/comms_schemes]
+
+Reads every finished run folder of the sweep and writes, per cell (mac x modem x predictor):
+``table.md`` (Markdown: runs, successes with the Wilson 95 % interval, final formation error,
+frames per vehicle-minute, peer error, NEES, collisions; mean and 95 % Student-t interval over
+seeds) and ``tradeoff.png``: final formation error against frames per vehicle-minute, each cell a
+point with 95 % intervals on both axes.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import re
+from pathlib import Path
+
+from world.runtime.sweep import interval
+
+AXES = ("channel.mac", "channel.modem", "peers.predictor")
+MACS = ("broadcast", "tdma", "poll", "event")
+
+
+def _f(v):
+    try:
+        x = float(v)
+    except (TypeError, ValueError):
+        return None
+    return x if math.isfinite(x) else None
+
+
+PAIR = re.compile(r"(mac|modem|predictor)-([a-z0-9]+)")
+SEED = re.compile(r"-s(\d+)$")
+NAMES = {"mac": "channel.mac", "modem": "channel.modem", "predictor": "peers.predictor"}
+
+
+def load(sweep: Path) -> list[dict]:
+    """One row per finished run folder of the sweep (``runs/<slug>/metrics.json``), whatever plan
+    each round had: the cell from the folder name, the scalars from the metrics."""
+    rows = []
+    for d in sorted((sweep / "runs").iterdir()):
+        pairs = dict(PAIR.findall(d.name))
+        seed = SEED.search(d.name)
+        mf = d / "metrics.json"
+        if set(pairs) != set(NAMES) or not seed or not mf.exists():
+            continue
+        met = json.loads(mf.read_text())
+        row = {NAMES[k]: v for k, v in pairs.items()}
+        row.update(seed=int(seed[1]), status=met.get("status"))
+        row.update(met.get("scalars", {}))
+        rows.append(row)
+    return rows
+
+
+def cells(rows: list[dict]) -> dict[tuple, list[dict]]:
+    out: dict[tuple, list[dict]] = {}
+    for r in rows:
+        if r.get("status") != "completed":
+            continue
+        out.setdefault(tuple(r[a] for a in AXES), []).append(r)
+    return dict(sorted(out.items(), key=lambda kv: (MACS.index(kv[0][0]) if kv[0][0] in MACS else 9,
+                                                    kv[0][1], kv[0][2])))
+
+
+def stat(rs, key, binary=False):
+    return interval([_f(r.get(key)) for r in rs], binary)
+
+
+def fmt(m, lo, hi, n, digits=2):
+    if n == 0 or math.isnan(m):
+        return "-"
+    return f"{m:.{digits}f} [{lo:.{digits}f}, {hi:.{digits}f}]"
+
+
+def table(cs: dict[tuple, list[dict]]) -> str:
+    head = ("| mac | modem | predictor | runs | success | final formation error (f) | frames / vehicle-min "
+            "| peer error (m) | NEES mean | NEES: steps in band / samples in band | collisions |")
+    lines = [head, "|" + "---|" * 11]
+    for (mac, modem, pred), rs in cs.items():
+        ok = sum(1 for r in rs if _f(r.get("success")) == 1.0)
+        _, slo, shi, _ = stat(rs, "success", True)
+        coll = sum(1 for r in rs if (_f(r.get("collisions")) or 0) > 0)
+        lines.append(
+            f"| {mac} | {modem} | {pred} | {len(rs)} | {ok}/{len(rs)} ({slo:.2f}-{shi:.2f}) | "
+            f"{fmt(*stat(rs, 'formation_error_final'), 3)} | {fmt(*stat(rs, 'messages_per_vehicle_minute'))} | "
+            f"{fmt(*stat(rs, 'peer_error_mean_m'))} | {fmt(*stat(rs, 'peer_nees_mean'))} | "
+            f"{fmt(*stat(rs, 'peer_nees_step_in_band_frac'))} / {fmt(*stat(rs, 'peer_nees_sample_in_band_frac'))} | "
+            f"{coll}/{len(rs)} runs |")
+    return "\n".join(lines) + "\n"
+
+
+def figure(cs: dict[tuple, list[dict]], path: Path, title: str) -> None:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    markers = {"broadcast": "o", "tdma": "s", "poll": "^", "event": "D"}
+    colors = {"fsk80": "tab:red", "psk1000": "tab:blue", "psk5000": "tab:green", "ideal": "0.3"}
+    fig, ax = plt.subplots(figsize=(8.5, 5.5), layout="constrained")
+    for (mac, modem, pred), rs in cs.items():
+        xm, xlo, xhi, _ = stat(rs, "messages_per_vehicle_minute")
+        ym, ylo, yhi, _ = stat(rs, "formation_error_final")
+        if math.isnan(xm) or math.isnan(ym):
+            continue
+        c = colors.get(modem, "k")
+        ax.errorbar([xm], [ym], xerr=[[xm - xlo], [xhi - xm]], yerr=[[ym - ylo], [yhi - ym]],
+                    fmt=markers.get(mac, "x"), color=c, mfc=c if pred == "intent" else "white",
+                    ms=8, capsize=3, lw=1, label=f"{mac}, {modem}, {pred}")
+    ax.axhline(0.15, color="0.5", ls="--", lw=1)
+    ax.text(ax.get_xlim()[0], 0.15, " sim1 success needs < 0.15 f", va="bottom", ha="left", color="0.4",
+            fontsize=8)
+    ax.set_xscale("log")
+    ax.set_xlabel("frames on the water per vehicle-minute (log)")
+    ax.set_ylabel("final formation error (f)")
+    ax.set_title(title + "\n(mean and 95 % interval over seeds; filled = intent, hollow = cv)")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=7, ncol=2, loc="best")
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def sim2_table(dirs: list[Path]) -> str:
+    """Simulation 2 runs of the chosen cells (folders ``OUT_sim2_<label>/runs/base-s<seed>``)."""
+    lines = ["| cell | seed | success (sim2) | collisions | min clearance (m) | min separation (m) | "
+             "final formation error (f) | frames / vehicle-min |", "|" + "---|" * 8]
+    for d in dirs:
+        over = re.findall(r'(?m)^(channel\.mac|channel\.modem|peers\.predictor) = "(\w+)"',
+                          (d / "experiment.toml").read_text()) if (d / "experiment.toml").exists() else []
+        cell = ", ".join(v for _, v in over) or d.name
+        for r in sorted((d / "runs").glob("base-s*"), key=lambda p: int(p.name.split("-s")[-1])):
+            mf = r / "metrics.json"
+            if not mf.exists():
+                continue
+            sc = json.loads(mf.read_text()).get("scalars", {})
+            def f(k, n=2, sc=sc):
+                return "-" if sc.get(k) is None else f"{float(sc[k]):.{n}f}"
+            lines.append(f"| {cell} | {r.name.split('-s')[-1]} | {'yes' if sc.get('success_sim2') else 'no'} | "
+                         f"{sc.get('collisions', '-')} | {f('min_clearance_m', 1)} | {f('min_separation_m', 1)} | "
+                         f"{f('formation_error_final', 3)} | {f('messages_per_vehicle_minute')} |")
+    return "\n".join(lines) + "\n"
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("sweep", type=Path)
+    p.add_argument("--out", type=Path, default=Path("docs/results/comms_schemes"))
+    p.add_argument("--title", default="Simulation 1 over the acoustic medium")
+    a = p.parse_args(argv)
+    a.out.mkdir(parents=True, exist_ok=True)
+    cs = cells(load(a.sweep))
+    (a.out / "table.md").write_text(table(cs))
+    figure(cs, a.out / "tradeoff.png", a.title)
+    print(table(cs))
+    sim2 = sorted(a.sweep.parent.glob(a.sweep.name + "_sim2_*"))
+    if sim2:
+        (a.out / "sim2.md").write_text(sim2_table(sim2))
+        print(sim2_table(sim2))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
