@@ -163,7 +163,10 @@ def main(argv=None) -> int:
     trigger = {t[1] for t, r in queue if r == a.sim2_after and "modem-fsk80" in t[1]
                and "mac-broadcast" not in t[1]}
     sim2_done = a.sim2_seeds <= 0
-    log = lambda msg: print(f"{_now():%H:%M:%S} rounds: {msg}", flush=True)
+
+    def log(msg: str) -> None:
+        print(f"{_now():%H:%M:%S} rounds: {msg}", flush=True)
+
     pool = ProcessPoolExecutor(max_workers=a.jobs, mp_context=mp.get_context("spawn"))
     running: dict = {}
     try:

@@ -49,7 +49,7 @@ from vehicle.guidance.conditioning import condition
 from vehicle.guidance.field import total_force
 from vehicle.integrator import rk4_step
 from vehicle.noise import GaussMarkovBank, ProcessNoise
-from vehicle.peers import Intent, Limits, PeerTable
+from vehicle.peers import Intent, Limits, PeerBelief, PeerTable
 from vehicle.sensors import measure
 
 
@@ -157,7 +157,7 @@ class VehicleAgent:
         self.send_intent = scenario.peers.predictor == "intent"
         self.mac = make_mac(channel, scenario.ids, vid, self.T, self.report_airtime_s())
         self.alive: list[int] = list(scenario.ids)
-        self.self_belief = None      # the peers' belief of this vehicle from its last report (event MAC)
+        self.self_belief: PeerBelief | None = None   # the peers' belief of this vehicle from its last report (event MAC)
         self.modem: ModemRx | None = None
         if self.acoustic:
             self.modem = ModemRx(Medium(channel), seed, vid, self.links, self.faults)
@@ -318,7 +318,7 @@ class VehicleAgent:
         u_act, self.ctrl = autopilot(xh, cmd, self.depth_c, self.ctrl, self.sc.control, self.plant)
         self.u_act = np.asarray(u_act, float)
 
-        msg = None
+        msg: Frame | Estimate | None = None
         send = None
         if self._comms_faults and self.faults.tx_out(self.id, t):
             if self.mac.opportunity(t):
@@ -392,7 +392,7 @@ class VehicleAgent:
     def _sent(self, t: float, send: Send, **fields) -> None:
         self.counts["tx"] += 1
         self.counts["tx_" + send.kind] += 1
-        extra = {"target": int(send.target)} if send.kind == "poll" else {}
+        extra = {"target": int(send.target or 0)} if send.kind == "poll" else {}
         self.log("tx", t=t, seq=self.seq, frame=send.kind, **extra, **fields)
 
     def _send_frame(self, t: float, xh: np.ndarray, vel: np.ndarray, send: Send,
@@ -408,7 +408,8 @@ class VehicleAgent:
                 peer=self.id, seq=self.seq, t_source=dec["t"], state=state, cov=cov, t_now=t,
                 intent=intent_from_report(dec))
         else:
-            data = acoustic_payload.encode_poll(requester=self.id, target=int(send.target), t=t)
+            data = acoustic_payload.encode_poll(requester=self.id, target=int(send.target or 0), t=t)
+        assert self.modem is not None   # frames exist only with a physical modem
         air = self.modem.transmit(t, len(data))
         self._sent(t, send, nbytes=len(data), airtime=air)
         return Frame(sender=self.id, seq=self.seq, t=t, kind=send.kind, payload=data,
@@ -421,11 +422,11 @@ class VehicleAgent:
         cov = self._own_cov(xh)
         block = () if intent is None else (intent["u_c"], intent["psi_c"], intent["r_c"],
                                            1.0 if intent["parking"] else 0.0)
-        msg = Estimate(sender=self.id, seq=self.seq, t=t, pos=tuple(float(v) for v in xh[S.X:S.PHI]),
+        msg = Estimate(sender=self.id, seq=self.seq, t=t, pos=(float(xh[S.X]), float(xh[S.Y]), float(xh[S.Z])),
                        vel=(float(vel[0]), float(vel[1])), heading=float(wrap_angle(xh[S.PSI])),
                        speed=float(xh[S.U]), cov=tuple(float(v) for v in cov.ravel()),
                        tx_pos=(float(self.x[S.X]), float(self.x[S.Y])), intent=block,
-                       poll=-1 if send.kind == "report" else int(send.target))
+                       poll=-1 if send.kind == "report" else int(send.target or 0))
         if send.kind == "report":
             state, cov4, it = _estimate_values(msg)
             self.self_belief = self.peers.belief_from_report(peer=self.id, seq=self.seq, t_source=t,

@@ -160,6 +160,7 @@ def intent_track(intent: Intent, tau: float, limits: Limits) -> tuple[complex, f
 
 
 def _predict_intent(belief: PeerBelief, t: float, params: PeerParams, limits: Limits) -> PeerBelief:
+    assert belief.intent is not None and belief.state0 is not None and belief.cov0 is not None
     tau = t - belief.t_source
     moving = max(0.0, min(tau, params.max_prediction_s))
     z, u, psi = intent_track(belief.intent, moving, limits)

@@ -47,7 +47,7 @@ from __future__ import annotations
 import math
 from collections import Counter
 from collections.abc import Mapping, Sequence
-from typing import NamedTuple, Protocol
+from typing import Any, NamedTuple, Protocol
 
 from comms.channel import (  # MACS: the one list, next to ChannelParams
     MACS,
@@ -138,6 +138,7 @@ class Mac:
     def __init__(self) -> None:
         self.sent: Counter[str] = Counter()
         self.last_report: float | None = None
+        self.schedule: Any = None    # set by each MAC: SendSchedule (broadcast) or TdmaSchedule
 
     def want_send(self, t: float, inputs: MacInputs) -> Send | None:   # pragma: no cover - abstract
         raise NotImplementedError
