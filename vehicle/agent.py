@@ -10,8 +10,11 @@ Per sample of period T (all in simulation time):
   1. deliver channel-delayed peer messages that have arrived; predict peer beliefs to t
   2. measure the true state (+ Gauss-Markov noise, NaN on faults); SP-UKF update
   3. guidance on the estimate: force (eq. 2), conditioning (Table 3) -> command c
-  4. autopilot (eqs. 41-45) -> actuators; broadcast an estimate if the modem is free
+  4. autopilot (eqs. 41-45) -> actuators; ask the MAC (comms/acoustic/mac.py) whether to transmit
+     now, and what: an own-state report (with the conditioned command as intent when the peers
+     predict from intent) or a poll request to one peer; nothing while the own modem transmits
   5. plant RK4 over T with process noise; SP-UKF predict with the same actuator values
+A delivered report goes to the peer table, a delivered poll request to the MAC.
 
 Two transports for peer traffic, chosen by ``[channel] modem``:
 - ``ideal`` (default, the original model): :class:`Estimate` messages through one
@@ -31,9 +34,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from comms.acoustic import payload as acoustic_payload
+from comms.acoustic.mac import Send, make_mac
 from comms.acoustic.medium import CommsFaults, Medium, ModemRx, Reception
+from comms.acoustic.modems import preset
 from comms.channel import Delivery as LinkDelivery
-from comms.channel import Link, SendSchedule
+from comms.channel import Link
 from comms.messages import Estimate, Frame
 from config.angles import wrap_angle
 from config.seeding import rng
@@ -44,7 +49,7 @@ from vehicle.guidance.conditioning import condition
 from vehicle.guidance.field import total_force
 from vehicle.integrator import rk4_step
 from vehicle.noise import GaussMarkovBank, ProcessNoise
-from vehicle.peers import PeerTable
+from vehicle.peers import Intent, Limits, PeerBelief, PeerTable
 from vehicle.sensors import measure
 
 
@@ -63,6 +68,44 @@ def ground_velocity(x: np.ndarray) -> np.ndarray:
     return np.array([x[S.U] * c - x[S.V] * s, x[S.U] * s + x[S.V] * c])
 
 
+def intent_from_report(dec: dict) -> Intent | None:
+    """The :class:`vehicle.peers.Intent` of a decoded acoustic report (None without intent block)."""
+    it = dec.get("intent")
+    if not it:
+        return None
+    return Intent(u_c=it["u_c"], psi_c=it["psi_c"], r_c=it["r_c"], parking=bool(it["parking"]),
+                  speed=dec["speed"], heading=dec["heading"])
+
+
+def _estimate_values(m: Estimate):
+    """(state [x, y, vx, vy], cov 4x4, intent or None) of an ideal-modem report."""
+    cov = np.asarray(m.cov, float).reshape(4, 4)
+    state = np.array([m.pos[0], m.pos[1], m.vel[0], m.vel[1]], float)
+    intent = None
+    if m.intent:
+        u_c, psi_c, r_c, park = m.intent
+        intent = Intent(u_c=u_c, psi_c=psi_c, r_c=r_c, parking=park >= 0.5, speed=m.speed, heading=m.heading)
+    return state, cov, intent
+
+
+class _MacInputs:
+    """What the MAC may ask the vehicle at a transmit opportunity (lazily)."""
+
+    def __init__(self, agent: VehicleAgent, pos: np.ndarray) -> None:
+        self.agent, self.pos = agent, pos
+
+    def drift_m(self, t: float) -> float:
+        b = self.agent.self_belief
+        if b is None:
+            return math.inf
+        p = self.agent.peers.predict(b, t).state[:2]
+        return float(math.hypot(p[0] - self.pos[0], p[1] - self.pos[1]))
+
+    def peer_sigmas(self, t: float) -> dict[int, float]:
+        a = self.agent
+        return {p: a.peers.sigma(p) for p in a.alive if p != a.id}
+
+
 @dataclass
 class Delivery:
     t_arrive: float
@@ -70,7 +113,7 @@ class Delivery:
     seq: int
     msg: Estimate
 
-    def __lt__(self, other: "Delivery") -> bool:
+    def __lt__(self, other: Delivery) -> bool:
         return (self.t_arrive, self.sender, self.seq) < (other.t_arrive, other.sender, other.seq)
 
 
@@ -95,8 +138,6 @@ class VehicleAgent:
         if self.acoustic and round(ratio) != 1:
             raise ValueError(f"modem {channel.modem!r} needs clock.tick_s == guidance.T ({self.T} s), "
                              f"got tick_s = {clock.tick_s} s (receptions are decided on tick boundaries)")
-        if channel.mac != "broadcast":
-            raise ValueError(f"mac {channel.mac!r} is not available here (only 'broadcast')")
         self.samples_per_tick = int(round(ratio))
         self.plant_substeps = max(1, int(round(self.T / clock.plant_dt_s)))   # plant RK4 steps per sample
         self.log = log or (lambda kind, **f: None)
@@ -110,9 +151,13 @@ class VehicleAgent:
         self._comms_faults = bool(self.faults.outages or self.faults.partitions)
         self.proc = ProcessNoise(scenario.process_noise, rng(seed, "vehicle", vid, "process"), self.T)
         self.ukf = SPUKF(scenario.estimator, self.plant, self.x.copy(), dt=self.T)
-        self.peers = PeerTable(vid, scenario.peers)
+        g = scenario.guidance
+        self.peers = PeerTable(vid, scenario.peers, limits=Limits(udot_max=g.udot_max, r_max=g.r_max))
         self.links = {j: Link(scenario.channel, seed, j, vid) for j in scenario.ids if j != vid}
-        self.schedule = SendSchedule(scenario.channel.min_interval_s)
+        self.send_intent = scenario.peers.predictor == "intent"
+        self.mac = make_mac(channel, scenario.ids, vid, self.T, self.report_airtime_s())
+        self.alive: list[int] = list(scenario.ids)
+        self.self_belief: PeerBelief | None = None   # the peers' belief of this vehicle from its last report (event MAC)
         self.modem: ModemRx | None = None
         if self.acoustic:
             self.modem = ModemRx(Medium(channel), seed, vid, self.links, self.faults)
@@ -130,7 +175,7 @@ class VehicleAgent:
         self.seq = 0
         self.pending: list[Delivery] = []
         self.counts = {"rx": 0, "rx_delivered": 0, "rx_loss": 0, "rx_burst": 0, "rx_range": 0,
-                       "rx_stale": 0, "tx": 0}
+                       "rx_stale": 0, "rx_poll": 0, "tx": 0, "tx_report": 0, "tx_poll": 0}
         self.log("start", vehicle=vid, x=self.x, t=self.t, samples_per_tick=self.samples_per_tick)
 
     # -- inputs from the shell ---------------------------------------------------------------
@@ -142,6 +187,7 @@ class VehicleAgent:
         """Begin a world tick: take the sensed obstacles and forget peers the world no longer lists
         as alive. Both runners call this, so they cannot diverge on it."""
         self.sense(obstacles)
+        self.alive = sorted(alive)
         for peer in self.peers.ids():
             if peer not in alive:
                 self.forget_peer(peer)
@@ -208,15 +254,26 @@ class VehicleAgent:
             return
         seq = acoustic_payload.unwrap_seq(dec["seq16"], self.peer_seq.get(sender))
         state, cov = acoustic_payload.peer_state_cov(dec)
-        if not self.peers.receive(peer=sender, seq=seq, t_source=dec["t"], state=state, cov=cov, t_now=t):
+        if not self.peers.receive(peer=sender, seq=seq, t_source=dec["t"], state=state, cov=cov, t_now=t,
+                                  intent=intent_from_report(dec)):
             self._count("rx_stale")
             return
         self.peer_seq[sender] = seq
         self.peer_intent[sender] = dec["intent"]
 
     def on_poll(self, dec: dict, r: Reception, t: float) -> None:
-        """A received poll request (the poll MAC answers it; broadcast ignores it)."""
+        """A received poll request (the poll MAC answers it; the others ignore it)."""
+        if dec["requester"] != r.sender:
+            self._count("rx_forged")
+            return
         self._count("rx_poll")
+        self.mac.on_poll(t, dec["requester"], dec["target"])
+
+    def report_airtime_s(self) -> float:
+        """Airtime (s) of the largest frame a TDMA slot must hold: the report (with its intent block
+        when the peers predict from intent) on this scenario's modem (0 for the ideal modem)."""
+        return preset(self.sc.channel.modem).airtime_s(
+            acoustic_payload.frame_bytes("report", intent=self.send_intent))
 
     def forget_peer(self, peer: int) -> None:
         """The world reports ``peer`` dead: drop its belief and anything still in flight from it."""
@@ -243,11 +300,7 @@ class VehicleAgent:
                 self._on_reception(r, t)
         while self.pending and self.pending[0].t_arrive <= t + 1e-9:
             d = heapq.heappop(self.pending)
-            m = d.msg
-            cov = np.asarray(m.cov, float).reshape(4, 4)
-            state = np.array([m.pos[0], m.pos[1], m.vel[0], m.vel[1]], float)
-            if not self.peers.receive(peer=m.sender, seq=m.seq, t_source=m.t, state=state, cov=cov, t_now=t):
-                self.counts["rx_stale"] += 1
+            self._deliver(d.msg, t)
         self.peers.advance(t)
 
         noise = self.noise.sample(t)
@@ -265,23 +318,19 @@ class VehicleAgent:
         u_act, self.ctrl = autopilot(xh, cmd, self.depth_c, self.ctrl, self.sc.control, self.plant)
         self.u_act = np.asarray(u_act, float)
 
-        msg = None
-        kind = self.want_send(t)
-        if kind is not None:
-            if self._comms_faults and self.faults.tx_out(self.id, t):
+        msg: Frame | Estimate | None = None
+        send = None
+        if self._comms_faults and self.faults.tx_out(self.id, t):
+            if self.mac.opportunity(t):
                 self._count("tx_outage")         # the modem is off: nothing goes on the water
-            elif self.acoustic:
-                msg = self._send_frame(t, xh, vel, kind)
+        elif not (self.modem is not None and self.modem.busy(t)):   # half-duplex: one frame at a time
+            send = self.mac.want_send(t, _MacInputs(self, pos))
+        if send is not None:
+            intent = self._intent(cmd, f, xh) if send.kind == "report" and self.send_intent else None
+            if self.acoustic:
+                msg = self._send_frame(t, xh, vel, send, intent)
             else:
-                self.schedule.mark(t)
-                self.seq += 1
-                cov = self._own_cov(xh)
-                msg = Estimate(sender=self.id, seq=self.seq, t=t, pos=tuple(float(v) for v in xh[S.X:S.PHI]),  # type: ignore[arg-type,assignment]
-                               vel=(float(vel[0]), float(vel[1])), heading=float(wrap_angle(xh[S.PSI])),
-                               speed=float(xh[S.U]), cov=tuple(float(v) for v in cov.ravel()),
-                               tx_pos=(float(self.x[S.X]), float(self.x[S.Y])))
-                self.counts["tx"] += 1
-                self.log("tx", t=t, seq=self.seq)
+                msg = self._send_estimate(t, xh, vel, send, intent)
 
         if self.k_sample % self.sc.logging.step_every == 0:
             pids = self.peers.ids()
@@ -304,14 +353,6 @@ class VehicleAgent:
         self.t = self.k_sample * self.T
         return msg  # type: ignore[return-value]
 
-    def want_send(self, t: float) -> str | None:
-        """Medium access, once per sample: the kind of frame to send now, or None. Broadcast (today's
-        MAC): a report when ``min_interval_s`` has passed since the last one and the modem is not
-        still transmitting (comms/acoustic/mac.py replaces this for tdma / poll / event)."""
-        if self.schedule.due(t) and not (self.modem is not None and self.modem.busy(t)):
-            return "report"
-        return None
-
     def _own_cov(self, xh: np.ndarray) -> np.ndarray:
         """4x4 covariance of the own [x, y, vx, vy] estimate (what a report carries)."""
         P = self.ukf.P
@@ -325,33 +366,87 @@ class VehicleAgent:
         cov[2:, 2:] = J @ P[np.ix_(jdx, jdx)] @ J.T
         return 0.5 * (cov + cov.T)
 
-    def report_intent(self) -> dict | None:
-        """The intent block of the next report (None: a plain own-state report). The schemes
-        branch fills it from ``self.cmd`` (u_c, psi_c, r_c) and the parking state."""
-        return None
+    def _intent(self, cmd, f, xh) -> dict:
+        """The intent block of a report: the conditioned command of this sample (sec. 5.4) and
+        whether the conditioning parks the vehicle (``conditioning.park``'s test, in its frame:
+        |f_pot| below park_force, with the unpark hysteresis at rest)."""
+        g = self.sc.guidance
+        parking = False
+        if g.park_force > 0:
+            u = max(float(xh[S.U]), 0.0)
+            c, s_ = math.cos(xh[S.PSI]), math.sin(xh[S.PSI])
+            f_par, f_perp = f[0] * c + f[1] * s_, -f[0] * s_ + f[1] * c
+            threshold = g.park_force * g.unpark_factor if u < g.rest_speed else g.park_force
+            parking = bool(math.hypot(f_par + g.damping * u, f_perp) < threshold)
+        return {"u_c": float(cmd.u_c), "psi_c": float(wrap_angle(cmd.psi_c)), "r_c": float(cmd.r_c),
+                "parking": parking}
 
-    def report_payload(self, t: float, xh: np.ndarray, vel: np.ndarray) -> bytes:
+    def report_payload(self, t: float, xh: np.ndarray, vel: np.ndarray, intent: dict | None = None) -> bytes:
         """The acoustic own-state report of this sample (comms/acoustic/payload.py)."""
         cov = self._own_cov(xh)
         return acoustic_payload.encode_report(
             sender=self.id, seq=self.seq, t=t, pos=(xh[S.X], xh[S.Y], xh[S.Z]), vel=vel,
             heading=float(xh[S.PSI]), speed=float(xh[S.U]), pos_cov=cov[:2, :2],
-            vel_var=float(np.linalg.eigvalsh(cov[2:, 2:])[-1]), intent=self.report_intent())
+            vel_var=float(np.linalg.eigvalsh(cov[2:, 2:])[-1]), intent=intent)
 
-    def _send_frame(self, t: float, xh: np.ndarray, vel: np.ndarray, kind: str = "report",
-                    data: bytes | None = None) -> Frame:
-        """Put one frame on the water at ``t``: airtime charged on this modem (half-duplex)."""
-        self.schedule.mark(t)
-        self.seq += 1
-        if data is None:
-            if kind != "report":
-                raise ValueError(f"a {kind!r} frame needs its payload")
-            data = self.report_payload(t, xh, vel)
-        air = self.modem.transmit(t, len(data))  # type: ignore[union-attr]
+    def _sent(self, t: float, send: Send, **fields) -> None:
         self.counts["tx"] += 1
-        self.log("tx", t=t, seq=self.seq, frame=kind, nbytes=len(data), airtime=air)
-        return Frame(sender=self.id, seq=self.seq, t=t, kind=kind, payload=data,
+        self.counts["tx_" + send.kind] += 1
+        extra = {"target": int(send.target or 0)} if send.kind == "poll" else {}
+        self.log("tx", t=t, seq=self.seq, frame=send.kind, **extra, **fields)
+
+    def _send_frame(self, t: float, xh: np.ndarray, vel: np.ndarray, send: Send,
+                    intent: dict | None = None) -> Frame:
+        """Put one frame on the water at ``t``: airtime charged on this modem (half-duplex)."""
+        self.seq += 1
+        if send.kind == "report":
+            data = self.report_payload(t, xh, vel, intent)
+            # the event MAC predicts itself from exactly what the peers decode
+            dec = acoustic_payload.decode_report(data, t_now=t)
+            state, cov = acoustic_payload.peer_state_cov(dec)
+            self.self_belief = self.peers.belief_from_report(
+                peer=self.id, seq=self.seq, t_source=dec["t"], state=state, cov=cov, t_now=t,
+                intent=intent_from_report(dec))
+        else:
+            data = acoustic_payload.encode_poll(requester=self.id, target=int(send.target or 0), t=t)
+        assert self.modem is not None   # frames exist only with a physical modem
+        air = self.modem.transmit(t, len(data))
+        self._sent(t, send, nbytes=len(data), airtime=air)
+        return Frame(sender=self.id, seq=self.seq, t=t, kind=send.kind, payload=data,
                      tx_pos=(float(self.x[S.X]), float(self.x[S.Y]), float(self.x[S.Z])))
+
+    def _send_estimate(self, t: float, xh: np.ndarray, vel: np.ndarray, send: Send,
+                       intent: dict | None = None) -> Estimate:
+        """The ideal modem's message (full floats; a poll request carries the state unused)."""
+        self.seq += 1
+        cov = self._own_cov(xh)
+        block = () if intent is None else (intent["u_c"], intent["psi_c"], intent["r_c"],
+                                           1.0 if intent["parking"] else 0.0)
+        msg = Estimate(sender=self.id, seq=self.seq, t=t, pos=(float(xh[S.X]), float(xh[S.Y]), float(xh[S.Z])),
+                       vel=(float(vel[0]), float(vel[1])), heading=float(wrap_angle(xh[S.PSI])),
+                       speed=float(xh[S.U]), cov=tuple(float(v) for v in cov.ravel()),
+                       tx_pos=(float(self.x[S.X]), float(self.x[S.Y])), intent=block,
+                       poll=-1 if send.kind == "report" else int(send.target or 0))
+        if send.kind == "report":
+            state, cov4, it = _estimate_values(msg)
+            self.self_belief = self.peers.belief_from_report(peer=self.id, seq=self.seq, t_source=t,
+                                                            state=state, cov=cov4, t_now=t, intent=it)
+            self._sent(t, send)
+        else:
+            self._sent(t, send)
+        return msg
+
+    def _deliver(self, m: Estimate, t: float) -> None:
+        """An ideal-modem message reached this vehicle at ``t``: a poll request goes to the MAC, a
+        report to the peer table."""
+        if m.poll >= 0:
+            self._count("rx_poll")
+            self.mac.on_poll(t, m.sender, m.poll)
+            return
+        state, cov, intent = _estimate_values(m)
+        if not self.peers.receive(peer=m.sender, seq=m.seq, t_source=m.t, state=state, cov=cov, t_now=t,
+                                  intent=intent):
+            self.counts["rx_stale"] += 1
 
     # -- outputs to the shell ---------------------------------------------------------------
     @property
@@ -372,4 +467,5 @@ class VehicleAgent:
         extra = {"drops": self.modem.drop_counts()} if self.modem is not None else {}
         self.log("end", t=self.t, x=self.x, counts=self.counts, **extra,
                  ukf_counts=dict(getattr(self.ukf, "counts", {})),
-                 peers_dropped=self.peers.dropped)
+                 peers_dropped=self.peers.dropped, mac=self.mac.name, mac_sent=dict(self.mac.sent),
+                 mac_triggers=dict(getattr(self.mac, "triggers", {})))
