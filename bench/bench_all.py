@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import dataclasses
 import os
 import resource
 import subprocess
@@ -36,8 +35,9 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from config.scenario import VehicleSpec, builtin_scenario, load_scenario  # noqa: E402
+from config.scenario import builtin_scenario, load_scenario  # noqa: E402
 from vehicle import kernels  # noqa: E402
+from bench_fleet import fleet  # noqa: E402  (Simulation 1 with n vehicles on a grid)
 
 CLK = os.sysconf("SC_CLK_TCK")
 
@@ -49,17 +49,6 @@ def backend(name: str):
         yield
     finally:
         kernels.set_backend(prev)
-
-
-def fleet(n: int, sim_s: float):
-    """Simulation 1 with ``n`` vehicles on a square grid of spacing f (bench/bench_fleet.py's)."""
-    sc = load_scenario(builtin_scenario("sim1"))
-    f = sc.guidance.f
-    side = int(n ** 0.5 + 0.999)
-    vehicles = tuple(VehicleSpec(id=i, position=(-f * (i // side), f * (i % side)), depth_m=10.0,
-                                 heading_deg=0.0, speed=0.5) for i in range(n))
-    sc = dataclasses.replace(sc, vehicles=vehicles)
-    return sc.replace_block("world", t_max_s=sim_s)
 
 
 def best_us(fn, number: int, repeat: int = 5) -> float:

@@ -20,7 +20,6 @@ No asserts: a benchmark prints numbers.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import math
 import os
@@ -103,13 +102,8 @@ class NullAgent:
 
 def scenario_for(n: int, ticks: int, tick_s: float):
     """Simulation 1's scene with ``n`` vehicles on a grid of spacing f, ``ticks`` ticks long."""
-    from config.scenario import VehicleSpec, builtin_scenario, load_scenario
-    sc = load_scenario(builtin_scenario("sim1"))
-    f = sc.guidance.f
-    side = int(n ** 0.5 + 0.999)
-    vehicles = tuple(VehicleSpec(id=i, position=(-f * (i // side), f * (i % side)), depth_m=10.0,
-                                 heading_deg=0.0, speed=0.5) for i in range(n))
-    sc = dataclasses.replace(sc, vehicles=vehicles)
+    from bench_fleet import fleet
+    sc = fleet(n, ticks * tick_s)
     sc = sc.replace_block("clock", tick_s=tick_s)
     return sc.replace_block("world", t_max_s=ticks * tick_s, settle_time_s=1e9)
 
