@@ -49,6 +49,9 @@ class ChannelParams:
     modem: str = param("ideal", "-", "issue 12; comms/acoustic/modems.py",
                        'modem preset: "ideal" (delay_s + jitter_s, no airtime: the original link), '
                        '"fsk80", "psk1000", "psk5000"')
+    report_layout: str = param("compact", "-", "issue 12; comms/acoustic/payload.py",
+                               'acoustic own-state report: "compact" (bit-packed, 15 bytes, 18 with '
+                               'intent) or "wide" (byte-aligned, 25 / 31 bytes)')
     mac: str = param("broadcast", "-", "issue 12",
                      'medium access: "broadcast" (periodic, min_interval_s), "tdma", "poll", "event"')
     sound_speed_mps: float = param(1500.0, "m/s", "ns-3 UanPropModelThorp, UnetStack, muNet",
@@ -96,8 +99,15 @@ class ChannelParams:
         if self.range_m <= 0.0:
             raise ValueError(f"range_m must be > 0, got {self.range_m!r}")
         from comms.acoustic.modems import PRESETS
+        from comms.acoustic.payload import C_POS_WRAP, LAYOUTS
         if self.modem not in PRESETS:
             raise ValueError(f"modem must be one of {sorted(PRESETS)}, got {self.modem!r}")
+        if self.report_layout not in LAYOUTS:
+            raise ValueError(f"report_layout must be one of {list(LAYOUTS)}, got {self.report_layout!r}")
+        if self.report_layout == "compact" and self.modem != "ideal" and self.range_m > 0.45 * C_POS_WRAP:
+            raise ValueError(f"range_m {self.range_m} m is too long for the compact report, whose "
+                             f"positions are exact within {0.5 * C_POS_WRAP:.1f} m of the receiver "
+                             f"(at most {0.45 * C_POS_WRAP:.0f} m; or report_layout = \"wide\")")
         if self.mac not in MACS:
             raise ValueError(f"mac must be one of {list(MACS)}, got {self.mac!r}")
         if self.per_model not in ("ber", "threshold"):

@@ -78,7 +78,7 @@ def _rx(vid=0, modem="psk1000", faults=None, loss_prob=0.0, seed=1, senders=(1, 
 
 
 REP = P.encode_report(sender=1, seq=1, t=0.0, pos=(0, 0, 0), vel=(0, 0), heading=0, speed=0,
-                      pos_cov=[[1, 0], [0, 1]], vel_var=0.01)          # 25 bytes: 0.2 s at 1000 bit/s
+                      pos_cov=[[1, 0], [0, 1]], vel_var=0.01, layout="wide")   # 25 bytes: 0.2 s at 1000 bit/s
 
 
 def _hear(rx, sender, t, tx, rx_pos, seq=1):
@@ -143,14 +143,14 @@ def test_half_duplex_loses_what_arrives_while_transmitting():
 
 
 def test_snr_loss_grows_with_range():
-    m = Medium(ChannelParams(modem="fsk80", range_m=1e5, interference_range_m=1e5))
+    m = Medium(ChannelParams(modem="fsk80", range_m=1e5, interference_range_m=1e5, report_layout="wide"))
     ds = [500.0 * 1.25 ** i for i in range(20)]                       # 0.5 .. 35 km
     snr = [m.snr_db(d) for d in ds]
     per = [m.per(s, 25) for s in snr]
     assert all(a > b for a, b in itertools.pairwise(snr))                   # SNR falls with range
     assert all(a <= b for a, b in itertools.pairwise(per))                  # PER never falls
     assert per[0] < 1e-12 and per[-1] > 1 - 1e-9
-    mt = Medium(ChannelParams(modem="fsk80", per_model="threshold", range_m=1e5, interference_range_m=1e5))
+    mt = Medium(ChannelParams(modem="fsk80", per_model="threshold", range_m=1e5, interference_range_m=1e5, report_layout="wide"))
     assert mt.per(8.0, 25) == 0.0 and mt.per(7.99, 25) == 1.0
 
 
@@ -173,7 +173,7 @@ def test_every_drop_counted_by_reason():
                                          "range": 1},
                                 "2->0": {"collision": 1}, "3->0": {"partition": 1}}
     # the SNR reason: far away with a weak source
-    m = Medium(ChannelParams(modem="fsk80", range_m=1e5, interference_range_m=1e5),
+    m = Medium(ChannelParams(modem="fsk80", range_m=1e5, interference_range_m=1e5, report_layout="wide"),
                dataclasses.replace(preset("fsk80"), source_level_db=120.0))
     rx = ModemRx(m, 1, 0, {})
     for i in range(50):
@@ -184,7 +184,7 @@ def test_every_drop_counted_by_reason():
 
 def test_fixed_draws_per_frame_make_outcomes_reproducible():
     def outcomes(extra_collision):
-        rx = _rx(modem="fsk80", range_m=1e5, interference_range_m=1e5)
+        rx = _rx(modem="fsk80", range_m=1e5, interference_range_m=1e5, report_layout="wide")
         res = []
         for i in range(40):
             rx.hear(sender=1, seq=i + 1, kind="report", t_send=10.0 * i, payload=REP,

@@ -22,7 +22,7 @@ def _kind(log, kind):
 
 def test_tdma_fleet_transmits_in_its_slots_without_collisions(short_sim1, tmp_path):
     logs = _run(short_sim1, tmp_path, mac="tdma")
-    slot = 8 * 25 / 80 + 300 / 1500 + 0.3            # 25-byte report at 80 bit/s: 3.0 s slot, 12 s cycle
+    slot = 8 * 15 / 80 + 300 / 1500 + 0.3            # 15-byte compact report at 80 bit/s: 2.0 s slot, 8 s cycle
     for vid, log in logs.items():
         tx = [r["t"] for r in _kind(log, "tx")]
         starts = [s for s in (vid * slot + k * 4 * slot for k in range(4)) if s < 32.0 - 0.2]

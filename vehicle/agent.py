@@ -237,7 +237,7 @@ class VehicleAgent:
         if not r.delivered:
             return
         try:
-            dec = acoustic_payload.decode(r.payload, t_now=t)
+            dec = acoustic_payload.decode(r.payload, t_now=t, ref_xy=self.ukf.x[S.X:S.Y + 1])
         except acoustic_payload.PayloadError:
             self._count("rx_undecodable")
             return
@@ -252,7 +252,7 @@ class VehicleAgent:
         if dec["sender"] != sender:
             self._count("rx_forged")
             return
-        seq = acoustic_payload.unwrap_seq(dec["seq16"], self.peer_seq.get(sender))
+        seq = acoustic_payload.unwrap_seq(dec["seq_mod"], self.peer_seq.get(sender), dec["seq_wrap"])
         state, cov = acoustic_payload.peer_state_cov(dec)
         if not self.peers.receive(peer=sender, seq=seq, t_source=dec["t"], state=state, cov=cov, t_now=t,
                                   intent=intent_from_report(dec)):
@@ -273,7 +273,8 @@ class VehicleAgent:
         """Airtime (s) of the largest frame a TDMA slot must hold: the report (with its intent block
         when the peers predict from intent) on this scenario's modem (0 for the ideal modem)."""
         return preset(self.sc.channel.modem).airtime_s(
-            acoustic_payload.frame_bytes("report", intent=self.send_intent))
+            acoustic_payload.frame_bytes("report", intent=self.send_intent,
+                                         layout=self.sc.channel.report_layout))
 
     def forget_peer(self, peer: int) -> None:
         """The world reports ``peer`` dead: drop its belief and anything still in flight from it."""
@@ -387,7 +388,8 @@ class VehicleAgent:
         return acoustic_payload.encode_report(
             sender=self.id, seq=self.seq, t=t, pos=(xh[S.X], xh[S.Y], xh[S.Z]), vel=vel,
             heading=float(xh[S.PSI]), speed=float(xh[S.U]), pos_cov=cov[:2, :2],
-            vel_var=float(np.linalg.eigvalsh(cov[2:, 2:])[-1]), intent=intent)
+            vel_var=float(np.linalg.eigvalsh(cov[2:, 2:])[-1]), intent=intent,
+            layout=self.sc.channel.report_layout)
 
     def _sent(self, t: float, send: Send, **fields) -> None:
         self.counts["tx"] += 1
@@ -402,7 +404,7 @@ class VehicleAgent:
         if send.kind == "report":
             data = self.report_payload(t, xh, vel, intent)
             # the event MAC predicts itself from exactly what the peers decode
-            dec = acoustic_payload.decode_report(data, t_now=t)
+            dec = acoustic_payload.decode_report(data, t_now=t, ref_xy=xh[S.X:S.Y + 1])
             state, cov = acoustic_payload.peer_state_cov(dec)
             self.self_belief = self.peers.belief_from_report(
                 peer=self.id, seq=self.seq, t_source=dec["t"], state=state, cov=cov, t_now=t,
