@@ -4,7 +4,7 @@
 
 Reads every finished run folder of the sweep and writes, per cell (mac x modem x predictor):
 ``table.md`` (Markdown: runs, successes with the Wilson 95 % interval, final formation error,
-frames per vehicle-minute, peer error, NEES, collisions; mean and 95 % Student-t interval over
+frames per vehicle-minute, peer error, NEES, collisions; mean and 95 % BCa bootstrap interval over
 seeds) and ``tradeoff.png``: final formation error against frames per vehicle-minute, each cell a
 point with 95 % intervals on both axes.
 """
@@ -64,7 +64,9 @@ def cells(rows: list[dict]) -> dict[tuple, list[dict]]:
 
 
 def stat(rs, key, binary=False):
-    return interval([_f(r.get(key)) for r in rs], binary)
+    """Mean and 95 % interval over seeds: Wilson for rates, BCa bootstrap otherwise (every metric
+    here is >= 0, and a t-interval would reach below 0)."""
+    return interval([_f(r.get(key)) for r in rs], binary, bounded=not binary)
 
 
 def fmt(m, lo, hi, n, digits=2):
