@@ -6,7 +6,8 @@ Reads every finished run folder of the sweep and writes, per cell (mac x modem x
 ``table.md`` (Markdown: runs, successes with the Wilson 95 % interval, final formation error,
 frames per vehicle-minute, peer error, NEES, collisions; mean and 95 % BCa bootstrap interval over
 seeds) and ``tradeoff.png``: final formation error against frames per vehicle-minute, each cell a
-point with 95 % intervals on both axes.
+point with 95 % intervals on both axes (cells above 0.5 f as an arrow at the top), and with
+``--curve runs/sweep-event_threshold`` the event MAC's threshold sweep as one dotted curve per modem.
 """
 from __future__ import annotations
 
@@ -92,22 +93,51 @@ def table(cs: dict[tuple, list[dict]]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def figure(cs: dict[tuple, list[dict]], path: Path, title: str) -> None:
+def curve_cells(sweep: Path) -> dict[tuple[str, float], list[dict]]:
+    """The event_threshold sweep's cells, keyed (modem, threshold), from its results.csv."""
+    import csv
+    out: dict[tuple[str, float], list[dict]] = {}
+    for r in csv.DictReader((sweep / "results.csv").open()):
+        if r.get("status") == "completed":
+            out.setdefault((r["channel.modem"], float(r["channel.event_threshold_m"])), []).append(r)
+    return dict(sorted(out.items()))
+
+
+def figure(cs: dict[tuple, list[dict]], path: Path, title: str, curve: dict | None = None,
+           y_max: float = 0.5) -> None:
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     markers = {"broadcast": "o", "tdma": "s", "poll": "^", "event": "D"}
     colors = {"fsk80": "tab:red", "psk1000": "tab:blue", "psk5000": "tab:green", "ideal": "0.3"}
-    fig, ax = plt.subplots(figsize=(8.5, 5.5), layout="constrained")
+    fig, ax = plt.subplots(figsize=(10.5, 5.5), layout="constrained")
+    off: dict[str, list[tuple[float, float]]] = {}
     for (mac, modem, pred), rs in cs.items():
         xm, xlo, xhi, _ = stat(rs, "messages_per_vehicle_minute")
         ym, ylo, yhi, _ = stat(rs, "formation_error_final")
         if math.isnan(xm) or math.isnan(ym):
             continue
         c = colors.get(modem, "k")
+        if ym > y_max:      # off the axis (broadcast: every frame lost): one arrow at the top
+            off.setdefault(mac, []).append((xm, ym))
+            continue
         ax.errorbar([xm], [ym], xerr=[[xm - xlo], [xhi - xm]], yerr=[[ym - ylo], [yhi - ym]],
                     fmt=markers.get(mac, "x"), color=c, mfc=c if pred == "intent" else "white",
                     ms=8, capsize=3, lw=1, label=f"{mac}, {modem}, {pred}")
+    for modem in sorted({m for m, _ in (curve or {})}):
+        pts = [(th, stat(rs, "messages_per_vehicle_minute")[0], stat(rs, "formation_error_final")[0])
+               for (m, th), rs in (curve or {}).items() if m == modem]
+        c = colors.get(modem, "k")
+        ax.plot([p[1] for p in pts], [p[2] for p in pts], ":", color=c, lw=1.2,
+                label=f"event, {modem}, intent: threshold sweep")
+        for th, x, y in pts:
+            ax.annotate(f"{th:g} m", (x, y), textcoords="offset points", xytext=(4, 4), fontsize=7, color=c)
+    for mac, pts in off.items():
+        x = sum(p[0] for p in pts) / len(pts)
+        ax.annotate(f"{mac} ({len(pts)} cells): {min(p[1] for p in pts):.2f}-{max(p[1] for p in pts):.2f} f",
+                    xy=(x, y_max), xytext=(x, y_max * 0.9), ha="right", fontsize=8, color="0.3",
+                    arrowprops={"arrowstyle": "->", "color": "0.3"})
+    ax.set_ylim(0.0, y_max)
     ax.axhline(0.15, color="0.5", ls="--", lw=1)
     ax.text(ax.get_xlim()[0], 0.15, " sim1 success needs < 0.15 f", va="bottom", ha="left", color="0.4",
             fontsize=8)
@@ -116,7 +146,7 @@ def figure(cs: dict[tuple, list[dict]], path: Path, title: str) -> None:
     ax.set_ylabel("final formation error (f)")
     ax.set_title(title + "\n(mean and 95 % interval over seeds; filled = intent, hollow = cv)")
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=7, ncol=2, loc="best")
+    ax.legend(fontsize=7, ncol=1, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     fig.savefig(path, dpi=110)
     plt.close(fig)
 
@@ -147,11 +177,13 @@ def main(argv=None) -> int:
     p.add_argument("sweep", type=Path)
     p.add_argument("--out", type=Path, default=Path("docs/results/comms_schemes"))
     p.add_argument("--title", default="Simulation 1 over the acoustic medium")
+    p.add_argument("--curve", type=Path, help="the event_threshold sweep: drawn as dotted curves")
     a = p.parse_args(argv)
     a.out.mkdir(parents=True, exist_ok=True)
     cs = cells(load(a.sweep))
     (a.out / "table.md").write_text(table(cs))
-    figure(cs, a.out / "tradeoff.png", a.title)
+    curve = curve_cells(a.curve) if a.curve and (a.curve / "results.csv").exists() else None
+    figure(cs, a.out / "tradeoff.png", a.title, curve)
     print(table(cs))
     sim2 = sorted(a.sweep.parent.glob(a.sweep.name + "_sim2_*"))
     if sim2:
