@@ -29,6 +29,7 @@ from config.fields import param
 from config.seeding import rng
 
 MACS = ("broadcast", "tdma", "poll", "event")
+BROADCAST_PHASES = ("aligned", "random")
 DRAWS_PER_CALL = 3  # [chain step / Bernoulli loss, unused-or-loss, jitter]
 _EPS_T = 1e-9       # tolerance on schedule comparisons (sums of float time steps)
 
@@ -45,6 +46,11 @@ class ChannelParams:
     jitter_s: float = param(0.2, "s", "design", "uniform extra delay in [0, jitter_s]")
     range_m: float = param(1500.0, "m", "design", "messages beyond this distance are dropped")
     min_interval_s: float = param(4.0, "s", "design", "per-sender minimum interval between estimate broadcasts")
+    broadcast_phase: str = param("aligned", "-", "issue 12 (design)",
+                                 'broadcast MAC: "aligned" (every first broadcast at t = 0, the original '
+                                 'behaviour: senders in step) or "random" (each sender starts at its own '
+                                 'offset, uniform in [0, min_interval_s) from the seeded stream '
+                                 '("channel", "broadcast_phase", id): clocks not in step)')
     # -- the physical medium (issue 12; comms/acoustic). Unused with modem = "ideal". ------------
     modem: str = param("ideal", "-", "issue 12; comms/acoustic/modems.py",
                        'modem preset: "ideal" (delay_s + jitter_s, no airtime: the original link), '
@@ -102,6 +108,8 @@ class ChannelParams:
         from comms.acoustic.payload import C_POS_WRAP, LAYOUTS
         if self.modem not in PRESETS:
             raise ValueError(f"modem must be one of {sorted(PRESETS)}, got {self.modem!r}")
+        if self.broadcast_phase not in BROADCAST_PHASES:
+            raise ValueError(f"broadcast_phase must be one of {list(BROADCAST_PHASES)}, got {self.broadcast_phase!r}")
         if self.report_layout not in LAYOUTS:
             raise ValueError(f"report_layout must be one of {list(LAYOUTS)}, got {self.report_layout!r}")
         if self.report_layout == "compact" and self.modem != "ideal" and self.range_m > 0.45 * C_POS_WRAP:
@@ -209,16 +217,19 @@ class Link:
 class SendSchedule:
     """Sender-side rate limit: at most one broadcast per ``min_interval_s`` of sim time."""
 
-    def __init__(self, min_interval_s: float) -> None:
+    def __init__(self, min_interval_s: float, start_s: float = 0.0) -> None:
         if isinstance(min_interval_s, bool) or not math.isfinite(min_interval_s) or min_interval_s < 0:
             raise ValueError(f"min_interval_s must be a finite number >= 0, got {min_interval_s!r}")
+        if not (math.isfinite(start_s) and start_s >= 0):
+            raise ValueError(f"start_s must be a finite number >= 0, got {start_s!r}")
         self.min_interval_s = float(min_interval_s)
+        self.start_s = float(start_s)
         self.last: float | None = None
 
     def due(self, t: float) -> bool:
-        """True when a broadcast at sim time ``t`` is allowed (always for the first one)."""
+        """True when a broadcast at sim time ``t`` is allowed (the first one from ``start_s`` on)."""
         if self.last is None:
-            return True
+            return t >= self.start_s - _EPS_T * max(1.0, abs(t))
         return t - self.last >= self.min_interval_s - _EPS_T * max(1.0, abs(t))
 
     def mark(self, t: float) -> None:

@@ -159,3 +159,22 @@ def test_opportunity_is_a_side_effect_free_peek():
     t = TdmaMac(TdmaSchedule([0, 1], 1, 1.0, T))
     assert [t.opportunity(x) for x in (0.0, 1.0, 1.2, 3.0)] == [False, True, False, True]
     assert t.sent == {}
+
+
+def test_broadcast_phase_random_offsets_are_seeded_and_within_one_interval():
+    from comms.acoustic.mac import broadcast_start_s
+    from comms.channel import ChannelParams
+    from config.seeding import rng
+    aligned = ChannelParams(modem="psk1000")
+    assert broadcast_start_s(aligned, rng(1, "channel", "broadcast_phase", 0)) == 0.0
+    c = ChannelParams(modem="psk1000", broadcast_phase="random", min_interval_s=4.0)
+    starts = [broadcast_start_s(c, rng(1, "channel", "broadcast_phase", v)) for v in range(4)]
+    again = [broadcast_start_s(c, rng(1, "channel", "broadcast_phase", v)) for v in range(4)]
+    assert starts == again and len(set(starts)) == 4 and all(0 <= s < 4.0 for s in starts)
+    mac = make_mac(c, [0, 1, 2, 3], 2, 0.2, 0.1, starts[2])
+    grid = [round(k * 0.2, 10) for k in range(60)]
+    sent = [t for t in grid if mac.want_send(t) is not None]
+    assert sent[0] >= starts[2] - 1e-9 and sent[0] - starts[2] < 0.2
+    assert all(abs(b - a - 4.0) < 0.2 + 1e-9 for a, b in zip(sent, sent[1:]))
+    with pytest.raises(ValueError, match="broadcast_phase"):
+        ChannelParams(broadcast_phase="jittered")

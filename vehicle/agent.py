@@ -34,7 +34,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from comms.acoustic import payload as acoustic_payload
-from comms.acoustic.mac import Send, make_mac
+from comms.acoustic.mac import Send, broadcast_start_s, make_mac
 from comms.acoustic.medium import CommsFaults, Medium, ModemRx, Reception
 from comms.acoustic.modems import preset
 from comms.channel import Delivery as LinkDelivery
@@ -155,7 +155,8 @@ class VehicleAgent:
         self.peers = PeerTable(vid, scenario.peers, limits=Limits(udot_max=g.udot_max, r_max=g.r_max))
         self.links = {j: Link(scenario.channel, seed, j, vid) for j in scenario.ids if j != vid}
         self.send_intent = scenario.peers.predictor == "intent"
-        self.mac = make_mac(channel, scenario.ids, vid, self.T, self.report_airtime_s())
+        self.mac = make_mac(channel, scenario.ids, vid, self.T, self.report_airtime_s(),
+                            broadcast_start_s(channel, rng(seed, "channel", "broadcast_phase", vid)))
         self.alive: list[int] = list(scenario.ids)
         self.self_belief: PeerBelief | None = None   # the peers' belief of this vehicle from its last report (event MAC)
         self.modem: ModemRx | None = None

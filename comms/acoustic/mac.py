@@ -12,7 +12,10 @@ Schemes (``[channel] mac``), after the chapter's sec. 7.1 (c) (i)-(iii):
 ``broadcast``
     Today's behaviour: a report whenever the modem's rate limit allows (:class:`SendSchedule`,
     one per ``min_interval_s``). Random access without carrier sense: frames may collide on a
-    physical medium.
+    physical medium. With ``broadcast_phase = "aligned"`` (the default) every vehicle's first
+    report is at t = 0, so on a physical modem the fleet transmits in step and every frame is lost
+    to half-duplex; ``"random"`` starts each vehicle at its own seeded offset in
+    ``[0, min_interval_s)`` (clocks not in step: periodic ALOHA).
 ``tdma``
     Synchronous, pre-scheduled (7.1 (c) (i)). Slot length ``airtime + max_range / c + guard``
     (:func:`tdma_slot_s`); the vehicles own one slot each per cycle, in ascending id order (slot
@@ -163,9 +166,9 @@ class BroadcastMac(Mac):
 
     name = "broadcast"
 
-    def __init__(self, min_interval_s: float) -> None:
+    def __init__(self, min_interval_s: float, start_s: float = 0.0) -> None:
         super().__init__()
-        self.schedule = SendSchedule(min_interval_s)
+        self.schedule = SendSchedule(min_interval_s, start_s)
 
     def opportunity(self, t: float) -> bool:
         return self.schedule.due(t)
@@ -258,14 +261,16 @@ class EventMac(Mac):
         return self._emit(t, Send("report"))
 
 
-def make_mac(channel, ids: Sequence[int], own_id: int, T: float, report_airtime_s: float) -> Mac:
+def make_mac(channel, ids: Sequence[int], own_id: int, T: float, report_airtime_s: float,
+             broadcast_start: float = 0.0) -> Mac:
     """The MAC of vehicle ``own_id`` for ``[channel]`` parameters ``channel`` (ChannelParams).
 
     ``report_airtime_s``: airtime of the largest frame a slot must hold (the report, with its
-    intent block when the peers predict from intent)."""
+    intent block when the peers predict from intent). ``broadcast_start``: the broadcast MAC's
+    first send time (:func:`broadcast_start_s`; drawn by the caller: a MAC draws nothing)."""
     kind = channel.mac
     if kind == "broadcast":
-        return BroadcastMac(channel.min_interval_s)
+        return BroadcastMac(channel.min_interval_s, broadcast_start)
     if kind not in MACS:
         raise ValueError(f"mac must be one of {list(MACS)}, got {kind!r}")
     slot = tdma_slot_s(report_airtime_s, channel.tdma_max_range_m, channel.sound_speed_mps,
@@ -277,3 +282,12 @@ def make_mac(channel, ids: Sequence[int], own_id: int, T: float, report_airtime_
     if kind == "poll":
         return PollMac(schedule, own_id, channel.poll_sigma_m)
     return EventMac(schedule, channel.event_threshold_m, channel.event_max_silence_s)
+
+
+def broadcast_start_s(channel, rng) -> float:
+    """The broadcast MAC's first send time: 0 with ``broadcast_phase = "aligned"``; with "random",
+    uniform in ``[0, min_interval_s)`` from ``rng`` (the caller's seeded stream
+    ``("channel", "broadcast_phase", id)``)."""
+    if channel.broadcast_phase == "aligned":
+        return 0.0
+    return float(rng.uniform(0.0, channel.min_interval_s))
