@@ -80,3 +80,20 @@ def test_poll_and_intent_zenoh_lockstep_equals_inprocess(short_sim1, tmp_path):
     assert tx[0] == tx[1]
     kinds = {f for rows in tx[0].values() for _, f, _ in rows}
     assert kinds == {"poll", "report"}
+
+
+@pytest.mark.slow
+def test_sim1_holds_its_formation_over_fsk80_with_tdma_and_intent(tmp_path):
+    """Issue 12's target cell, seed 1: the whole of Simulation 1 over the slowest modem (80 bit/s,
+    compact 18-byte reports, a 9.2 s TDMA cycle) ends in formation at the way-point (success: the
+    sim1 criteria, final formation error < 0.15 f, no collision)."""
+    from config.scenario import builtin_scenario, load_scenario
+    from world.analysis.metrics import compute_metrics
+    sc = load_scenario(builtin_scenario("sim1")).replace_block("clock", tick_s=0.2)
+    sc = sc.replace_block("channel", modem="fsk80", mac="tdma").replace_block("peers", predictor="intent")
+    sc = sc.replace_block("logging", step_every=5)
+    run_inprocess(sc, tmp_path)
+    m = compute_metrics(tmp_path)["scalars"]
+    assert m["n_alive_end"] == 4 and m["collisions"] == 0
+    assert m["messages_delivered"] == m["messages_sent"] > 0
+    assert m["formation_error_final"] < 0.15 and m["success"]
