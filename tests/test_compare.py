@@ -139,3 +139,31 @@ def test_compare_cli_prints_and_writes_csv(tmp_path, capsys):
         rows = list(csv.DictReader(fh))
     # default metrics present in this results.csv: success and formation error (others are missing)
     assert {r["metric"] for r in rows} == {"success", "formation_error_final"} and len(rows) == 8
+
+
+@pytest.mark.unit
+def test_compare_takes_categorical_axes(tmp_path):
+    """Axes with string values (mac, modem, report layout) pair by seed like numeric ones."""
+    cols = ["channel.report_layout", "channel.mac", "seed", "status", "success", "formation_error_final"]
+    d = tmp_path / "cat"
+    d.mkdir()
+    with open(d / "results.csv", "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=cols)
+        w.writeheader()
+        for layout, shift in (("wide", 0.0), ("compact", -0.15)):
+            for mac, m0 in (("tdma", 0.25), ("event", 0.3)):
+                for seed in range(1, 11):
+                    w.writerow({"channel.report_layout": layout, "channel.mac": mac, "seed": seed,
+                                "status": "completed", "success": int(shift < 0 and mac == "tdma"),
+                                "formation_error_final": m0 + shift + 0.01 * seed})
+    axes, rows = compare(d, ["channel.report_layout=wide"])
+    assert axes == ["channel.report_layout", "channel.mac"]
+    r = next(r for r in rows if r["channel.report_layout"] == "compact" and r["channel.mac"] == "tdma"
+             and r["metric"] == "formation_error_final")
+    assert r["pairs"] == 10 and r["diff"] == pytest.approx(-0.15)
+    s = next(r for r in rows if r["channel.report_layout"] == "compact" and r["channel.mac"] == "tdma"
+             and r["metric"] == "success")
+    assert s["successes"] == 10 and s["diff"] == pytest.approx(1.0)
+    text = table(axes, rows, markdown=True)
+    assert "| compact | tdma | 10 |" in text
+    assert main(["compare", str(d), "--baseline", "channel.report_layout=tiny"]) == 2

@@ -175,16 +175,33 @@ def _num(v: str) -> float | None:
     return x if math.isfinite(x) else None
 
 
-def parse_baseline(specs: list[str], axes: list[str], values: dict[str, list[float]]) -> dict[str, float]:
-    out: dict[str, float] = {}
+Value = float | str   # a swept parameter's value: a number, or a name (mac, modem, layout, ...)
+
+
+def _value(v: str) -> Value:
+    """A results.csv cell of a swept parameter: its number, else the text itself."""
+    x = _num(v)
+    return x if x is not None else str(v).strip()
+
+
+def _order(v: Value) -> tuple:
+    return (1, v, 0.0) if isinstance(v, str) else (0, "", v)
+
+
+def _show(v: Value) -> str:
+    return v if isinstance(v, str) else f"{v:g}"
+
+
+def parse_baseline(specs: list[str], axes: list[str], values: dict[str, list[Value]]) -> dict[str, Value]:
+    out: dict[str, Value] = {}
     for spec in specs:
         key, sep, val = spec.partition("=")
         key = key.strip()
         if not sep or key not in axes:
             raise CompareError(f"--baseline {spec!r}: expected KEY=VALUE with KEY one of the swept "
                                f"parameters {axes}")
-        x = _num(val)
-        if x is None or x not in values[key]:
+        x = _value(val)
+        if x not in values[key]:
             raise CompareError(f"--baseline {spec!r}: {key} takes the values {values[key]} in this sweep")
         out[key] = x
     return out
@@ -193,7 +210,7 @@ def parse_baseline(specs: list[str], axes: list[str], values: dict[str, list[flo
 def compare(sweep_dir: Path, baseline: list[str], metrics: list[str] | None = None) -> tuple[list[str], list[dict]]:
     """Per cell and metric, the paired comparison with its baseline cell. Returns (axes, rows)."""
     axes, rows = read_results(sweep_dir)
-    values = {a: sorted({v for r in rows if (v := _num(r[a])) is not None}) for a in axes}
+    values = {a: sorted({_value(r[a]) for r in rows if r[a] != ""}, key=_order) for a in axes}
     base = parse_baseline(baseline, axes, values)
     names = metrics or [m for m, _, _ in METRICS if m in rows[0]]     # the default ones it has
     unknown = [m for m in names if m not in rows[0]]
@@ -201,7 +218,7 @@ def compare(sweep_dir: Path, baseline: list[str], metrics: list[str] | None = No
         raise CompareError(f"unknown metric(s) {unknown}; results.csv has {list(rows[0])[len(axes) + 6:]}")
     data: dict[tuple, dict[str, dict[int, float]]] = {}
     for r in rows:
-        cell = tuple(_num(r[a]) or 0.0 for a in axes)
+        cell = tuple(_value(r[a]) if r[a] != "" else 0.0 for a in axes)
         slot = data.setdefault(cell, {m: {} for m in names})
         if r.get("status") != "completed":
             continue
@@ -210,12 +227,12 @@ def compare(sweep_dir: Path, baseline: list[str], metrics: list[str] | None = No
             if v is not None:
                 slot[m][int(r["seed"])] = v
     out = []
-    for cell in sorted(data):
+    for cell in sorted(data, key=lambda c: tuple(_order(v) for v in c)):
         bcell = tuple(base.get(a, v) for a, v in zip(axes, cell))
         if bcell not in data:
             continue
         for m in names:
-            gen = rng(0, "compare", m, *[float(x) for x in cell])
+            gen = rng(0, "compare", m, *cell)
             p = paired(m, data[bcell][m], data[cell][m], gen)
             row: dict[str, Any] = dict(zip(axes, cell))
             row.update(metric=m, method=p.method, pairs=p.n, baseline_mean=p.base_mean, cell_mean=p.cell_mean,
@@ -258,7 +275,7 @@ def table(axes: list[str], rows: list[dict], markdown: bool = False) -> str:
     lines = []
     for cell, by in cells.items():
         any_row = next(iter(by.values()))
-        line = [f"{v:g}" for v in cell] + [str(any_row["pairs"])]
+        line = [_show(v) for v in cell] + [str(any_row["pairs"])]
         if "success" in by:
             s = by["success"]
             line.append(f"{s['successes']}/{s['pairs']} [{s['rate_lo']:.2f}, {s['rate_hi']:.2f}]"
@@ -315,7 +332,7 @@ def plot(axes: list[str], rows: list[dict], path: Path, title: str = "") -> Path
         hi = np.array([r["diff_hi"] for r in sel], float)
         ax.errorbar(x, d, yerr=[np.nan_to_num(d - lo), np.nan_to_num(hi - d)], fmt="o", ms=4, capsize=3)
         ax.axhline(0.0, color="0.5", lw=0.8)
-        ax.set_xticks(x, ["/".join(f"{r[a]:g}" for a in axes) for r in sel], rotation=60, fontsize=7)
+        ax.set_xticks(x, ["/".join(_show(r[a]) for a in axes) for r in sel], rotation=60, fontsize=7)
         ax.set_title(f"Δ {label.get(m, m)}", fontsize=9)
         ax.grid(True, alpha=0.3)
     for ax in axs.ravel()[len(metrics):]:
