@@ -2,7 +2,8 @@
 
     python bench/comms_schemes_report.py runs/sweep-comms_schemes [--out docs/results/comms_schemes]
 
-Reads every finished run folder of the sweep and writes, per cell (mac x modem x predictor):
+Reads every finished run folder of the sweep, writes ``SWEEP/results.csv`` (for ``auvfleet
+compare``) and, per cell (mac x modem x predictor):
 ``table.md`` (Markdown: runs, successes with the Wilson 95 % interval, final formation error,
 frames per vehicle-minute, peer error, NEES, collisions; mean and 95 % BCa bootstrap interval over
 seeds) and ``tradeoff.png``: final formation error against frames per vehicle-minute, each cell a
@@ -52,6 +53,21 @@ def load(sweep: Path) -> list[dict]:
         row.update(met.get("scalars", {}))
         rows.append(row)
     return rows
+
+
+def write_results(sweep: Path, rows: list[dict]) -> Path:
+    """``SWEEP/results.csv`` in the sweep's format (swept parameters, seed, status, then the
+    scalars), so that ``auvfleet compare SWEEP --baseline channel.mac=tdma`` pairs the cells."""
+    import csv
+    scalars = sorted({k for r in rows for k in r} - {*AXES, "seed", "status"})
+    path = sweep / "results.csv"
+    with path.open("w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=[*AXES, "seed", "status", *scalars])
+        w.writeheader()
+        for r in sorted(rows, key=lambda r: (*(r[a] for a in AXES), r["seed"])):
+            w.writerow({k: ("" if r.get(k) is None else int(r[k]) if isinstance(r.get(k), bool) else r.get(k))
+                        for k in w.fieldnames})
+    return path
 
 
 def cells(rows: list[dict]) -> dict[tuple, list[dict]]:
@@ -180,7 +196,9 @@ def main(argv=None) -> int:
     p.add_argument("--curve", type=Path, help="the event_threshold sweep: drawn as dotted curves")
     a = p.parse_args(argv)
     a.out.mkdir(parents=True, exist_ok=True)
-    cs = cells(load(a.sweep))
+    rows = load(a.sweep)
+    write_results(a.sweep, rows)
+    cs = cells(rows)
     (a.out / "table.md").write_text(table(cs))
     curve = curve_cells(a.curve) if a.curve and (a.curve / "results.csv").exists() else None
     figure(cs, a.out / "tradeoff.png", a.title, curve)

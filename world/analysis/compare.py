@@ -45,6 +45,10 @@ METRICS = (
     ("aoi_mean_s", "age of information (s)", "bootstrap"),
     ("arrival_time_max_s", "last arrival (s)", "bootstrap"),
 )
+LABELS = {m: lab for m, lab, _ in METRICS} | {
+    "messages_per_vehicle_minute": "frames / vehicle-min", "channel_utilization": "channel utilization",
+    "peer_nees_mean": "peer NEES (mean)", "min_separation_m": "min separation (m)",
+    "min_clearance_m": "min clearance (m)"}
 BOUNDED_OR_SKEWED = {"success", "success_sim1", "success_sim2", "all_arrived", "delivered_ratio",
                      "formation_error_final", "formation_error_mean", "peer_error_mean_m",
                      "peer_error_p95_m", "peer_error_max_m", "aoi_mean_s", "aoi_max_s",
@@ -264,7 +268,7 @@ def table(axes: list[str], rows: list[dict], markdown: bool = False) -> str:
     """One line per cell: success rate (Wilson) and, per metric, the mean paired difference [95 %]."""
     metrics = list(dict.fromkeys(r["metric"] for r in rows))
     metrics = ["success", *[m for m in metrics if m != "success"]] if "success" in metrics else metrics
-    label = {m: lab for m, lab, _ in METRICS}
+    label = LABELS
     cells: dict[tuple, dict[str, dict]] = {}
     for r in rows:
         cells.setdefault(tuple(r[a] for a in axes), {})[r["metric"]] = r
@@ -282,7 +286,7 @@ def table(axes: list[str], rows: list[dict], markdown: bool = False) -> str:
                         if s["pairs"] else "-")
             line.append("baseline" if s["is_baseline"] else
                         f"{_f(s['diff'])} [{_f(s['diff_lo'])}, {_f(s['diff_hi'])}]")
-            line.append("" if s["is_baseline"] else f"{s['mcnemar_p']:.3f}")
+            line.append("" if s["is_baseline"] or s.get("mcnemar_p") is None else f"{s['mcnemar_p']:.3f}")
         for m in metrics:
             if m == "success":
                 continue
@@ -319,7 +323,7 @@ def plot(axes: list[str], rows: list[dict], path: Path, title: str = "") -> Path
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    label = {m: lab for m, lab, _ in METRICS}
+    label = LABELS
     metrics = list(dict.fromkeys(r["metric"] for r in rows))
     ncol = min(3, len(metrics))
     nrow = math.ceil(len(metrics) / ncol)
