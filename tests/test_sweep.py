@@ -286,6 +286,15 @@ def test_shipped_experiments_are_valid():
     assert len(plan(ld)) == 240
     smoke = plan(load_experiment(EXPERIMENTS / "smoke.toml"))
     assert len(smoke) == 2 and all(s.scenario.world.t_max_s <= 60 for s in smoke)
+    # every shipped experiment plans (its scenarios load and pass every cross-field rule)
+    sizes = {p.stem: len(plan(load_experiment(p))) for p in sorted(EXPERIMENTS.glob("*.toml"))}
+    assert sizes["comms_schemes"] == 160 and sizes["comms_layout"] == 120 and sizes["event_threshold"] == 80
+    cs = plan(load_experiment(EXPERIMENTS / "comms_schemes.toml"))
+    assert {s.scenario.channel.report_layout for s in cs} == {"compact"}
+    assert {s.scenario.channel.broadcast_phase for s in cs} == {"random"}
+    lay = plan(load_experiment(EXPERIMENTS / "comms_layout.toml"))
+    assert {(s.scenario.channel.report_layout, s.scenario.channel.modem) for s in lay} == {
+        ("compact", "fsk80"), ("wide", "fsk80")}
 
 
 def _check_smoke(out: Path) -> list[dict]:
