@@ -333,16 +333,15 @@ class VehicleAgent:
                 msg = self._send_estimate(t, xh, vel, send, intent)
 
         if self.k_sample % self.sc.logging.step_every == 0:
-            pids = self.peers.ids()
+            peers = self.peers
             self.log("step", t=t, x=self.x, xhat=xh, Pdiag=np.diag(self.ukf.P), y=y, u=self.u_act,
                      Pxy=float(self.ukf.P[S.X, S.Y]),
                      cmd=(cmd.udot_c, cmd.u_c, cmd.r_c, cmd.psi_c), force=f,
-                     peers=pids, peer_pos=self.peers.positions(),
-                     peer_var=[float(np.trace(self.peers.beliefs[p].cov[:2, :2])) for p in pids],
+                     peers=peers.ids(), peer_pos=peers.positions(),
+                     peer_var=peers.position_vars(),
                      # believed position covariance of each peer (xx, xy, yy): the viewer's ellipses
-                     peer_cov=[(float(c[0, 0]), float(c[0, 1]), float(c[1, 1]))
-                               for c in (self.peers.beliefs[p].cov for p in pids)],
-                     peer_age=[t - self.peers.beliefs[p].t_source for p in pids],
+                     peer_cov=peers.position_covs(),
+                     peer_age=peers.ages(t),
                      used=getattr(report, "used", None), gated=getattr(report, "gated", None),
                      nobs=len(self.obstacles))
 
@@ -458,7 +457,7 @@ class VehicleAgent:
         P = self.ukf.P
         c = self.counts
         return {"speed": float(self.ukf.x[S.U]), "pos_sigma": float(math.sqrt(P[S.X, S.X] + P[S.Y, S.Y])),
-                "peers": float(len(self.peers.beliefs)), "rx": float(c["rx"]),
+                "peers": float(len(self.peers)), "rx": float(c["rx"]),
                 "rx_delivered": float(c["rx_delivered"]), "tx": float(c["tx"]),
                 "gated": float(np.sum(self.ukf.counts.get("gated", 0))),
                 "ukf_repairs": float(getattr(self.ukf, "repairs", 0))}

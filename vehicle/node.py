@@ -35,12 +35,11 @@ from vehicle.tick import vehicle_tick
 def monitor_record(agent, k: int) -> dict:
     """What this vehicle shows viewers after tick ``k`` (ARCHITECTURE.md, monitor keys)."""
     P = agent.ukf.P
-    peers = []
-    for p in agent.peers.ids():
-        b = agent.peers.beliefs[p]
-        peers.append({"id": int(p), "pos": [float(b.state[0]), float(b.state[1])],
-                      "var": float(np.trace(b.cov[:2, :2])), "age": float(agent.t - b.t_source),
-                      "cov": [float(b.cov[0, 0]), float(b.cov[0, 1]), float(b.cov[1, 1])]})
+    tab = agent.peers
+    pos, var, age, cov = (a.tolist() for a in (tab.positions(), tab.position_vars(), tab.ages(agent.t),
+                                               tab.position_covs()))
+    peers = [{"id": int(p), "pos": pos[i], "var": var[i], "age": age[i], "cov": cov[i]}
+             for i, p in enumerate(tab.ids())]
     c = agent.counts
     return {"vehicle": agent.id, "k": k, "t": agent.t, "xhat": agent.ukf.x, "P_diag": np.diag(P),
             "P_xy": P[np.ix_([S.X, S.Y], [S.X, S.Y])].ravel(), "peers": peers, "tx": c.get("tx", 0),

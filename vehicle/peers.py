@@ -25,6 +25,7 @@ on itself exactly the prediction its peers hold of it (the ``event`` MAC).
 """
 from __future__ import annotations
 
+import bisect
 import cmath
 import dataclasses
 import itertools
@@ -209,7 +210,12 @@ def _cv_predict_reference(state, cov, moving: float, dt: float, q: float):
 
 
 class PeerTable:
-    """Beliefs about every peer heard from, keyed by peer id."""
+    """Beliefs about every peer heard from, keyed by peer id.
+
+    Stored as arrays, one row per peer in id order (``state`` (M, 4), ``cov`` (M, 4, 4), the times
+    and the report of each row), so that :meth:`advance` predicts every cv belief with one compiled
+    call (``vehicle.kernels.peers.cv_advance_many``, the same arithmetic as :func:`predict` row by
+    row). :attr:`beliefs` is a read-only snapshot of the rows as :class:`PeerBelief` objects."""
 
     def __init__(self, own_id: int, params: PeerParams, limits: Limits | None = None) -> None:
         if params.predictor == "intent" and limits is None:
@@ -217,9 +223,79 @@ class PeerTable:
         self.own_id = own_id
         self.params = params
         self.limits = limits
-        self.beliefs: dict[int, PeerBelief] = {}
+        self._ids: list[int] = []                  # peer of each row, ascending
+        self._state = np.zeros((0, 4))
+        self._cov = np.zeros((0, 4, 4))
+        self._t = np.zeros(0)                      # time each row is valid at
+        self._t_source = np.zeros(0)
+        self._t_heard = np.zeros(0)
+        self._seq: list[int] = []
+        self._intent: list[Intent | None] = []     # intent predictor: the report's command, else None
+        self._state0: list[np.ndarray | None] = []
+        self._cov0: list[np.ndarray | None] = []
+        self._cv_rows = np.zeros(0, dtype=np.int64)  # rows predicted by cv (no intent)
         self.dropped: list[tuple[float, int]] = []   # (time, peer) of silence drops
 
+    # -- rows <-> beliefs ----------------------------------------------------------------------
+    def _row_belief(self, i: int) -> PeerBelief:
+        return PeerBelief(peer=self._ids[i], t=float(self._t[i]), state=self._state[i].copy(),
+                          cov=self._cov[i].copy(), t_source=float(self._t_source[i]),
+                          t_heard=float(self._t_heard[i]), seq=self._seq[i], intent=self._intent[i],
+                          state0=self._state0[i], cov0=self._cov0[i])
+
+    def _write_row(self, i: int, b: PeerBelief) -> None:
+        self._t[i] = b.t
+        self._state[i] = b.state
+        self._cov[i] = b.cov
+        self._t_source[i] = b.t_source
+        self._t_heard[i] = b.t_heard
+        self._seq[i] = b.seq
+        self._intent[i] = b.intent
+        self._state0[i] = b.state0
+        self._cov0[i] = b.cov0
+
+    def _set(self, b: PeerBelief) -> None:
+        """Put belief ``b`` in its peer's row (a new row, in id order, for a new peer)."""
+        ids = self._ids
+        if b.peer in ids:
+            self._write_row(ids.index(b.peer), b)
+        else:
+            i = bisect.bisect_left(ids, b.peer)
+            ids.insert(i, b.peer)
+            self._state = np.insert(self._state, i, 0.0, axis=0)
+            self._cov = np.insert(self._cov, i, 0.0, axis=0)
+            self._t = np.insert(self._t, i, 0.0)
+            self._t_source = np.insert(self._t_source, i, 0.0)
+            self._t_heard = np.insert(self._t_heard, i, 0.0)
+            for lst in (self._seq, self._intent, self._state0, self._cov0):
+                lst.insert(i, None)  # type: ignore[arg-type]
+            self._write_row(i, b)
+        self._index_rows()
+
+    def _delete(self, rows: list[int]) -> None:
+        keep = [i for i in range(len(self._ids)) if i not in set(rows)]
+        self._state, self._cov = self._state[keep], self._cov[keep]
+        self._t, self._t_source, self._t_heard = self._t[keep], self._t_source[keep], self._t_heard[keep]
+        for name in ("_ids", "_seq", "_intent", "_state0", "_cov0"):
+            lst = getattr(self, name)
+            setattr(self, name, [lst[i] for i in keep])
+        self._index_rows()
+
+    def _index_rows(self) -> None:
+        self._cv_rows = np.array([i for i, it in enumerate(self._intent) if it is None], dtype=np.int64)
+
+    @property
+    def beliefs(self) -> dict[int, PeerBelief]:
+        """Every belief, by peer id (a snapshot: copies of the rows)."""
+        return {p: self._row_belief(i) for i, p in enumerate(self._ids)}
+
+    def belief(self, peer: int) -> PeerBelief | None:
+        return self._row_belief(self._ids.index(peer)) if peer in self._ids else None
+
+    def __len__(self) -> int:
+        return len(self._ids)
+
+    # -- the model -----------------------------------------------------------------------------
     def belief_from_report(self, *, peer: int, seq: int, t_source: float, state: np.ndarray,
                            cov: np.ndarray, t_now: float, intent: Intent | None = None) -> PeerBelief:
         """The belief a report creates, valid at its own time ``t_source`` (not yet predicted)."""
@@ -239,37 +315,60 @@ class PeerTable:
         ``intent`` is used when the table's predictor is ``intent``."""
         if peer == self.own_id:
             return False
-        old = self.beliefs.get(peer)
-        if old is not None and t_source <= old.t_source:
+        if peer in self._ids and t_source <= self._t_source[self._ids.index(peer)]:
             return False   # out-of-order or duplicate: keep the newer belief
         belief = self.belief_from_report(peer=peer, seq=seq, t_source=t_source, state=state, cov=cov,
                                          t_now=t_now, intent=intent)
-        self.beliefs[peer] = self.predict(belief, t_now)
+        self._set(self.predict(belief, t_now))
         return True
 
     def advance(self, t: float) -> None:
         """Predict every belief to ``t`` and drop peers silent for longer than ``silence_s``."""
-        for peer in sorted(self.beliefs):
-            b = self.beliefs[peer]
-            if t - b.t_heard > self.params.silence_s:
-                del self.beliefs[peer]
-                self.dropped.append((t, peer))
-            else:
-                self.beliefs[peer] = self.predict(b, t)
+        if not self._ids:
+            return
+        silent = [i for i in range(len(self._ids)) if t - self._t_heard[i] > self.params.silence_s]
+        if silent:
+            self.dropped.extend((t, self._ids[i]) for i in silent)
+            self._delete(silent)
+        p = self.params
+        if kernels.compiled():
+            if len(self._cv_rows):
+                kpeers.cv_advance_many(self._state, self._cov, self._t, self._t_source, self._cv_rows,
+                                       float(t), float(p.max_prediction_s), float(p.accel_noise))
+        else:
+            for row in self._cv_rows.tolist():
+                self._write_row(row, self.predict(self._row_belief(row), t))
+        for i, it in enumerate(self._intent):
+            if it is not None:
+                self._write_row(i, self.predict(self._row_belief(i), t))
 
     def forget(self, peer: int) -> None:
-        self.beliefs.pop(peer, None)
+        if peer in self._ids:
+            self._delete([self._ids.index(peer)])
 
     def ids(self) -> list[int]:
-        return sorted(self.beliefs)
+        return list(self._ids)
 
     def positions(self) -> np.ndarray:
         """``(M, 2)`` believed positions of the peers, in id order."""
-        if not self.beliefs:
-            return np.zeros((0, 2))
-        return np.array([self.beliefs[p].state[:2] for p in self.ids()])
+        return self._state[:, :2].copy()
+
+    def position_covs(self) -> np.ndarray:
+        """``(M, 3)`` believed position covariances ``(xx, xy, yy)`` of the peers, in id order."""
+        c = self._cov
+        return np.stack([c[:, 0, 0], c[:, 0, 1], c[:, 1, 1]], axis=1)
+
+    def position_vars(self) -> np.ndarray:
+        """``(M,)`` traces of the peers' 2x2 position covariances, in id order."""
+        return self._cov[:, 0, 0] + self._cov[:, 1, 1]
+
+    def ages(self, t: float) -> np.ndarray:
+        """``(M,)`` ``t - t_source`` of each peer's belief (s), in id order."""
+        return t - self._t_source
 
     def sigma(self, peer: int) -> float:
         """Position sigma (m, sqrt of the trace of the 2x2 position covariance); inf if unknown."""
-        b = self.beliefs.get(peer)
-        return math.inf if b is None else math.sqrt(max(float(b.cov[0, 0] + b.cov[1, 1]), 0.0))
+        if peer not in self._ids:
+            return math.inf
+        c = self._cov[self._ids.index(peer)]
+        return math.sqrt(max(float(c[0, 0] + c[1, 1]), 0.0))

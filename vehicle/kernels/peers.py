@@ -1,9 +1,11 @@
-"""Compiled constant-velocity prediction of one peer belief (``vehicle.peers.predict``, cv model).
+"""Compiled constant-velocity prediction of peer beliefs (``vehicle.peers.predict``, cv model).
 
 ``state' = F(m) state``, ``cov' = sym(F(m) cov F(m)^T + Q(dt))`` with ``F(m) = I + m [e_02 + e_13]``
 (the velocity extrapolated over ``m = moving`` s) and the white-noise-acceleration ``Q(dt)`` of
 density ``q`` -- written out instead of two 4x4 matrix products (the structure of ``F`` makes most
 terms vanish). Oracle: ``vehicle.peers._cv_predict_reference`` (``tests/test_kernels_peers.py``).
+:func:`cv_advance_many` predicts a whole peer table to one time in one call, row by row with the
+same arithmetic as :func:`cv_predict` (so the same bits).
 """
 from __future__ import annotations
 
@@ -43,4 +45,22 @@ def cv_predict(state, cov, m, dt, q):
     return s, out
 
 
-__all__ = ["cv_predict"]
+@njit(cache=True, nogil=True)
+def cv_advance_many(state, cov, t_row, t_source, rows, t, max_prediction_s, q):
+    """Predict the beliefs ``rows`` of a table (``state`` (M, 4), ``cov`` (M, 4, 4), valid at
+    ``t_row`` (M,)) forward to ``t``, in place; rows with ``t <= t_row`` are left as they are.
+
+    Per row exactly ``vehicle.peers.predict`` (cv): ``moving = max(0, min(t, t_source +
+    max_prediction_s) - t_row)``, ``dt = t - t_row``, then :func:`cv_predict`."""
+    for i in rows:
+        dt = t - t_row[i]
+        if dt <= 0.0:
+            continue
+        moving = max(0.0, min(t, t_source[i] + max_prediction_s) - t_row[i])
+        s, c = cv_predict(state[i], cov[i], moving, dt, q)
+        state[i, :] = s
+        cov[i, :, :] = c
+        t_row[i] = t
+
+
+__all__ = ["cv_advance_many", "cv_predict"]
