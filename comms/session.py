@@ -76,6 +76,15 @@ def declare_monitor_publisher(session: zenoh.Session, key: str):
                                      priority=zenoh.Priority.DATA_LOW)
 
 
+def has_subscribers(publisher) -> bool:
+    """Whether some subscriber matches ``publisher`` now (zenoh's matching status, well under a
+    microsecond): monitor publishers skip building a record nobody would receive."""
+    try:
+        return bool(publisher.matching_status.matching)
+    except Exception:   # a session closing under us: publish as before
+        return True
+
+
 def wait_matching(publishers, timeout_s: float) -> bool:
     """Wait until every publisher has a matching subscriber (test ``.matching``, not truthiness)."""
     deadline = time.monotonic() + timeout_s

@@ -24,7 +24,7 @@ from comms import keys, monitor
 from comms.messages import Ack, Estimate, Sensing, Telemetry, Tick, Truth, encode
 from comms.runfolder import RunFolder
 from comms.runlog import LogWriter
-from comms.session import Mail, wait_matching
+from comms.session import Mail, has_subscribers, wait_matching
 from comms.shell import ProcessShell
 from vehicle import kernels
 from vehicle import state as S
@@ -168,7 +168,8 @@ class VehicleNode(ProcessShell):
         if tick.k % self.telemetry_every == 0:
             self.pub_tel.put(encode(Telemetry(sender=self.id, k=tick.k, t=agent.t, fields=agent.telemetry()),
                                     self.secret))
-        self.pub_mon.put(monitor.encode("vehicle", **monitor_record(agent, tick.k), frames=self.frames))
+        if has_subscribers(self.pub_mon):   # a viewer listens: build the record, else skip it
+            self.pub_mon.put(monitor.encode("vehicle", **monitor_record(agent, tick.k), frames=self.frames))
         self.frames = []
         self.next_k = tick.k + 1
         for k in [k for k in self.sensing if k < self.next_k]:

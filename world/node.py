@@ -20,7 +20,7 @@ from comms.messages import encode
 from comms.monitor import member_zid
 from comms.runfolder import RunFolder, dumps
 from comms.runlog import LogWriter
-from comms.session import Mail, wait_matching
+from comms.session import Mail, has_subscribers, wait_matching
 from comms.shell import ProcessShell
 from world.clock import Pacer
 from world.core import WorldCore
@@ -178,8 +178,9 @@ class WorldNode(ProcessShell):
             k_closed = core.k
             done = core.end_tick()
             self.log.commit()
-            self.mon["truth"].put(monitor.encode("truth", k=k_closed, t=core.t, ids=list(core.alive),
-                                                 x=[core.truth[v] for v in core.alive]))
+            if has_subscribers(self.mon["truth"]):   # only while a viewer listens
+                self.mon["truth"].put(monitor.encode("truth", k=k_closed, t=core.t, ids=list(core.alive),
+                                                     x=[core.truth[v] for v in core.alive]))
             now = time.monotonic()
             if done or now - last_progress >= self.progress_every_s:
                 last_progress = now
