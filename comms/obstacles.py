@@ -554,9 +554,26 @@ def from_wire(entry: Mapping[str, Any]) -> Obstacle:
     return obstacle_from_dict(d)
 
 
+_WIRE_CACHE: dict[tuple, Obstacle] = {}
+_WIRE_CACHE_MAX = 4096
+
+
 def obstacles_from_wire(entries: Iterable[Mapping[str, Any]]) -> list[Obstacle]:
-    """Obstacle shapes from the entries of a Sensing message."""
-    return [from_wire(e) for e in entries]
+    """Obstacle shapes from the entries of a Sensing message.
+
+    The shapes are frozen values: an entry seen before (the same obstacle sensed again, tick after
+    tick) gives back the same object, so it is neither rebuilt nor re-packed by guidance (whose
+    set-up cache keys on the objects' identities)."""
+    out = []
+    for e in entries:
+        key = tuple(sorted(e.items()))
+        ob = _WIRE_CACHE.get(key)
+        if ob is None:
+            if len(_WIRE_CACHE) >= _WIRE_CACHE_MAX:
+                _WIRE_CACHE.clear()
+            ob = _WIRE_CACHE[key] = from_wire(e)
+        out.append(ob)
+    return out
 
 __all__ = [
     "WIRE_FIELDS",
