@@ -114,6 +114,19 @@ def _map(v: Any, name: str, strict: bool) -> Mapping:
     return v
 
 
+def _all_finite_floats(items: list) -> bool:
+    """Every item is exactly a float and finite (a sum of floats is finite only if each one is; an
+    overflowing sum of finite floats answers False and leaves the item-by-item check to decide)."""
+    if not all(type(x) is float for x in items):
+        return False
+    total = sum(items)
+    return total - total == 0.0
+
+
+def _all_ints_in(items, lo: int, hi: int) -> bool:
+    return all(type(x) is int and lo <= x <= hi for x in items)
+
+
 @dataclasses.dataclass(frozen=True)
 class _Int:
     lo: int
@@ -137,6 +150,8 @@ class _Vec:
     n: int
 
     def __call__(self, v: Any, name: str, strict: bool) -> tuple[float, ...]:
+        if strict and type(v) is list and len(v) == self.n and _all_finite_floats(v):
+            return tuple(v)           # the common case, decided in bulk; anything else below
         items = _seq(v, name, strict)
         if len(items) != self.n:
             raise MessageError("schema", f"{name} must have {self.n} elements, got {len(items)}")
@@ -176,6 +191,9 @@ class _IntTuple:
     hi: int
 
     def __call__(self, v: Any, name: str, strict: bool) -> tuple[int, ...]:
+        if (strict and type(v) is list and len(v) <= self.max_len and _all_ints_in(v, self.lo, self.hi)
+                and len(set(v)) == len(v)):
+            return tuple(v)           # the common case, decided in bulk; anything else below
         items = _seq(v, name, strict)
         if len(items) > self.max_len:
             raise MessageError("schema", f"{name} has more than {self.max_len} elements")
@@ -190,6 +208,9 @@ class _IntMap:
     max_len: int
 
     def __call__(self, v: Any, name: str, strict: bool) -> dict[int, int]:
+        if (strict and type(v) is dict and len(v) <= self.max_len and _all_ints_in(v.keys(), 0, MAX_VID)
+                and _all_ints_in(v.values(), 0, MAX_COUNT)):
+            return dict(sorted(v.items()))   # the common case, decided in bulk; anything else below
         m = _map(v, name, strict)
         if len(m) > self.max_len:
             raise MessageError("schema", f"{name} has more than {self.max_len} entries")
@@ -451,11 +472,25 @@ def encode(msg: Message, key: bytes | None = None) -> bytes:
     if not isinstance(msg, Message) or type(msg).TYPE not in TYPES:
         raise MessageError("type", f"not a message: {type(msg).__name__}")
     body = msg.body()
-    tag = auth.tag(key, _signed_part(SCHEMA_VERSION, msg.TYPE, body)) if key is not None else None
-    data = msgpack.packb([SCHEMA_VERSION, msg.TYPE, body, tag], use_bin_type=True)
+    if key is None:
+        data = msgpack.packb([SCHEMA_VERSION, msg.TYPE, body, None], use_bin_type=True)
+    else:   # the envelope is the signed 3-array with a 4th element: the same bytes, packed once
+        signed = _signed_part(SCHEMA_VERSION, msg.TYPE, body)
+        data = b"\x94" + signed[1:] + msgpack.packb(auth.tag(key, signed), use_bin_type=True)
     if len(data) > MAX_BYTES:
         raise MessageError("oversize", f"{len(data)} bytes > {MAX_BYTES}")
     return data
+
+
+def _signed_bytes(data, version: Any, type_: Any, body: Any, tag: bytes) -> bytes:
+    """The bytes the tag must cover: ``[version, type, body]`` as a 3-array. Taken from the wire
+    bytes themselves when the envelope is a fixarray of 4 that ends with the tag packed as the
+    encoder packs it (no re-packing of the body); re-packed otherwise."""
+    packed_tag = msgpack.packb(tag, use_bin_type=True)
+    raw = bytes(data)
+    if raw[:1] == b"\x94" and raw.endswith(packed_tag):
+        return b"\x93" + raw[1:len(raw) - len(packed_tag)]
+    return _signed_part(version, type_, body)
 
 
 def _no_duplicates(pairs: list[tuple[Any, Any]]) -> dict:
@@ -493,7 +528,7 @@ def _decode(data: Any, key: bytes | None, expect: str | set | frozenset | None) 
     if key is not None:
         if tag is None:
             raise MessageError("auth", "missing tag")
-        if not auth.verify(key, _signed_part(version, type_, body), tag):
+        if not auth.verify(key, _signed_bytes(data, version, type_, body, tag), tag):
             raise MessageError("auth", "bad tag")
     cls = TYPES.get(type_)
     if cls is None:

@@ -325,3 +325,31 @@ def test_fuzz_one_estimate_field(field, value):
     except MessageError:
         return
     assert getattr(msg, field) == value or list(getattr(msg, field)) == value
+
+
+def test_bulk_validation_paths_decide_like_the_item_by_item_ones():
+    """The fast paths of the decoder (all floats finite, all ints in range, decided in bulk) accept
+    exactly what the item-by-item checks accept and leave every rejection to them."""
+    body = estimate().body()
+    big = dict(body, pos=[1e308, 1e308, 1e308])                 # a sum that overflows: still valid
+    assert decode(raw(1, "estimate", big, key=KEY), KEY).pos == (1e308, 1e308, 1e308)
+    assert reason(raw(1, "estimate", dict(body, pos=[0.0, float("inf"), 0.0]), key=KEY), KEY) == "nonfinite"
+    assert reason(raw(1, "estimate", dict(body, pos=[0.0, 1, 0.0]), key=KEY), KEY) == "schema"
+    tick = Tick(k=3, t=3.0, dt=1.0, counts={0: 1, 1: 2}, alive=(0, 1)).body()
+    assert reason(raw(1, "tick", dict(tick, alive=[0, 0]), key=KEY), KEY) == "schema"      # duplicate
+    assert reason(raw(1, "tick", dict(tick, alive=[0, True]), key=KEY), KEY) == "schema"   # a bool
+    assert reason(raw(1, "tick", dict(tick, counts={0: -1}), key=KEY), KEY) == "schema"
+    assert decode(raw(1, "tick", dict(tick, counts={1: 2, 0: 1}), key=KEY), KEY).counts == {0: 1, 1: 2}
+
+
+def test_the_tag_covers_the_wire_bytes_of_version_type_and_body():
+    msg = estimate()
+    data = encode(msg, KEY)
+    body = msg.body()
+    assert data == msgpack.packb([1, "estimate", body, auth.tag(KEY, msgpack.packb([1, "estimate", body],
+                                                                                      use_bin_type=True))],
+                                 use_bin_type=True)
+    # a tag packed as bin16 instead of bin8 (another encoder): checked against the re-packed body
+    tag = msgpack.unpackb(data)[3]
+    other = data[:-34] + b"\xc5\x00\x20" + tag
+    assert decode(other, KEY) == msg
