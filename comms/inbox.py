@@ -67,6 +67,22 @@ class Inbox:
         self.accepted[fam] += 1
         return msg
 
+    def accept_relayed(self, payload: bytes):
+        """A peer message relayed inside an accepted Tick (Estimate or Frame wire bytes): decoded
+        and validated strictly; its tag is not checked again (the Tick's tag covers these bytes and
+        the world checked the sender's own tag when the message reached it). Dropped (counted
+        under ``"relayed_" + reason``) when it does not validate."""
+        try:
+            msg = decode(payload, None, expect=PEER_TYPES)  # type: ignore[arg-type]
+        except MessageError as exc:
+            self.dropped["relayed_" + exc.reason] += 1
+            return None
+        except Exception:   # defensive: decode promises MessageError only
+            self.dropped["relayed_malformed"] += 1
+            return None
+        self.accepted["relayed"] += 1
+        return msg
+
     def stats(self) -> dict:
         return {"accepted": dict(self.accepted), "dropped": dict(self.dropped),
                 "dropped_total": int(sum(self.dropped.values()))}

@@ -43,6 +43,7 @@ MAX_TELEMETRY_FIELDS = 64
 MAX_TELEMETRY_KEY = 64
 MAX_STATUS = 32
 MAX_FRAME_PAYLOAD = 2048
+MAX_RELAY = 4096          # peer messages bundled in one Tick (the Tick's MAX_BYTES binds first)
 COV_SYMMETRY_RTOL = 1e-6
 COV_SYMMETRY_ATOL = 1e-9
 REASONS = frozenset({"malformed", "version", "schema", "nonfinite", "oversize", "auth", "type"})
@@ -268,6 +269,19 @@ class _Bytes:
 
 
 @dataclasses.dataclass(frozen=True)
+class _BytesTuple:
+    """Up to ``max_len`` byte strings of 1..``max_each`` bytes (relayed wire messages)."""
+    max_len: int
+    max_each: int
+
+    def __call__(self, v: Any, name: str, strict: bool) -> tuple[bytes, ...]:
+        items = _seq(v, name, strict)
+        if len(items) > self.max_len:
+            raise MessageError("schema", f"{name} has more than {self.max_len} elements")
+        return tuple(_Bytes(self.max_each)(x, f"{name}[{i}]", strict) for i, x in enumerate(items))
+
+
+@dataclasses.dataclass(frozen=True)
 class _Bool:
     def __call__(self, v: Any, name: str, strict: bool) -> bool:
         if type(v) is bool or (not strict and isinstance(v, np.bool_)):
@@ -417,7 +431,10 @@ class Truth(Message):
 @dataclasses.dataclass(frozen=True, kw_only=True)
 class Tick(Message):
     """The coordinator's tick. ``counts[s]`` = cumulative Estimate messages sender ``s`` has
-    published up to the end of the previous tick."""
+    published up to the end of the previous tick. ``relay``: the peer messages (Estimate or Frame
+    wire bytes, as their senders encoded them) the live vehicles broadcast during the previous
+    tick, in (sender, seq) order: the world collects them and hands every vehicle one bundle
+    (covered by this message's tag; the world checked each one's own on receipt)."""
 
     TYPE: ClassVar[str] = "tick"
     k: int
@@ -426,9 +443,11 @@ class Tick(Message):
     counts: dict[int, int] = dataclasses.field(default_factory=dict)
     stop: bool = False
     alive: tuple[int, ...] = ()
+    relay: tuple[bytes, ...] = ()
     SPEC: ClassVar[dict[str, Any]] = {"k": COUNT, "t": TIME, "dt": _Float(lo=0.0, lo_open=True),
                                       "counts": _IntMap(MAX_VID + 1), "stop": _Bool(),
-                                      "alive": _IntTuple(MAX_VID + 1, 0, MAX_VID)}
+                                      "alive": _IntTuple(MAX_VID + 1, 0, MAX_VID),
+                                      "relay": _BytesTuple(MAX_RELAY, MAX_BYTES)}
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)

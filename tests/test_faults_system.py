@@ -159,8 +159,11 @@ def test_garbage_on_the_fleet_keys_is_dropped_and_counted(short_sim1, tmp_path):
             dropped[reason] = dropped.get(reason, 0) + n
     world = json.loads((tmp_path / "run" / "summary.json").read_text())["inbox"]["dropped"]
     print("dropped by the vehicles:", dropped, "by the world:", world)
+    # the estimate keys reach only the world (it relays the peers' estimates inside the tick):
+    # their garbage is dropped there; the tick and sensing garbage by the vehicles
     for reason in ("malformed", "version", "nonfinite", "oversize", "auth", "forged"):
-        assert dropped.get(reason, 0) > 0, reason
+        assert dropped.get(reason, 0) + world.get(reason, 0) > 0, reason
+    assert dropped.get("malformed", 0) > 0 and dropped.get("type", 0) > 0
     assert sum(world.values()) > 0
     # the result is the one of a clean run with the same seed
     run_inprocess(short_sim1, tmp_path / "clean")

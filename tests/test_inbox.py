@@ -32,3 +32,11 @@ def test_family_of_keys():
     assert family("auvfleet/x/fleet/estimate/7") == "estimate"
     assert family("fleet/tick") == "tick"
     assert family("fleet/estimate") is None and family("fleet/nope/1") is None
+
+
+def test_relayed_peer_messages_are_validated_and_counted():
+    box = Inbox(KEY)
+    assert box.accept_relayed(encode(_est(1), KEY)) == _est(1)
+    assert box.accept_relayed(b"\x93garbage") is None
+    st = box.stats()
+    assert st["accepted"]["relayed"] == 1 and st["dropped"] == {"relayed_malformed": 1}

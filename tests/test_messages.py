@@ -37,6 +37,7 @@ def samples():
         Truth(sender=1, k=10, t=1.0, x=np.arange(12, dtype=float)),
         Tick(k=5, t=0.5, dt=0.1, counts={2: 3, 0: 1}, stop=False, alive=(0, 2)),
         Tick(k=6, t=0.6, dt=0.1, stop=True),
+        Tick(k=7, t=0.7, dt=0.1, counts={0: 2}, alive=(0,), relay=(encode(estimate(), KEY), b"\x01")),
         Ack(sender=2, k=5, sent=3, status="ok"),
         Ack(sender=2, k=6, sent=3, status="error:ukf diverged"),
         Telemetry(sender=4, k=9, t=0.9, fields={"d_min": 3.5, "f_par": -0.2}),
@@ -353,3 +354,13 @@ def test_the_tag_covers_the_wire_bytes_of_version_type_and_body():
     tag = msgpack.unpackb(data)[3]
     other = data[:-34] + b"\xc5\x00\x20" + tag
     assert decode(other, KEY) == msg
+
+
+def test_a_tick_relays_peer_messages_as_bytes():
+    inner = encode(estimate(), KEY)
+    t = decode(encode(Tick(k=1, t=1.0, dt=1.0, relay=[inner]), KEY), KEY)
+    assert t.relay == (inner,) and decode(t.relay[0], KEY) == estimate()
+    body = Tick(k=1, t=1.0, dt=1.0).body()
+    assert reason(raw(1, "tick", dict(body, relay=[b""]), key=KEY), KEY) == "schema"      # empty
+    assert reason(raw(1, "tick", dict(body, relay=["x"]), key=KEY), KEY) == "schema"      # not bytes
+    assert reason(raw(1, "tick", dict(body, relay=b"x"), key=KEY), KEY) == "schema"       # not an array

@@ -4,11 +4,12 @@ Shaped like a MOOS app: :meth:`on_startup` (session, subscriptions, publishers, 
 :meth:`on_new_mail` (validate through the one :class:`Inbox`, file by kind) and :meth:`iterate` (run
 a tick once everything it depends on has arrived). Lockstep protocol, per tick ``k``:
 
-1. the world publishes ``Sensing(k)`` for this vehicle and ``Tick(k)`` with every sender's
-   cumulative estimate count at the end of tick ``k-1``;
-2. the vehicle waits until it holds its sensing and, from every live peer, every estimate up to
-   that count; it hears them in (sender, seq) order, runs its samples and publishes the estimates it
-   broadcast, then ``Truth(k)`` and ``Ack(k, sent)``.
+1. the world publishes ``Sensing(k)`` for this vehicle and ``Tick(k)``, which carries the peer
+   estimates the live vehicles broadcast during tick ``k-1`` (the world relays them: one message
+   per vehicle and tick instead of one per estimate and receiver);
+2. the vehicle waits until it holds its sensing and the tick; it hears the relayed estimates in
+   (sender, seq) order, runs its samples and publishes the estimates it broadcast (to the world),
+   then ``Truth(k)`` and ``Ack(k, sent)``.
 
 The vehicle exits when the world says stop, when the world's liveliness token disappears (the
 world died), or on SIGTERM/SIGINT; its log is flushed on every exit path.
@@ -21,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from comms import keys, monitor
-from comms.messages import Ack, Estimate, Sensing, Telemetry, Tick, Truth, encode
+from comms.messages import Ack, Sensing, Telemetry, Tick, Truth, encode
 from comms.runfolder import RunFolder
 from comms.runlog import LogWriter
 from comms.session import Mail, has_subscribers, wait_matching
@@ -63,8 +64,6 @@ class VehicleNode(ProcessShell):
         self.agent = VehicleAgent(scenario, vid, log=self._log)
         self.ticks: dict[int, Tick] = {}
         self.sensing: dict[int, Sensing] = {}
-        self.estimates: dict[int, dict[int, Estimate]] = {}   # sender -> seq -> Estimate
-        self.heard_upto: dict[int, int] = {}                 # sender -> last seq heard
         self.next_k = 0
         self.telemetry_every = 10   # ticks
 
@@ -72,7 +71,6 @@ class VehicleNode(ProcessShell):
     def on_startup(self) -> None:
         self.subscribe(keys.TICK, "tick")
         self.subscribe(keys.sensing(self.id), "sensing")
-        self.subscribe(keys.ESTIMATE_ALL, "estimate")
         self.subscribe_liveliness(keys.alive("world", 0), "world_alive")
         self.pub_est = self.publisher(keys.estimate(self.id))
         self.pub_truth = self.publisher(keys.truth(self.id))
@@ -101,9 +99,6 @@ class VehicleNode(ProcessShell):
         elif mail.tag == "sensing":
             if msg.k >= self.next_k:
                 self.sensing[msg.k] = msg
-        elif mail.tag == "estimate":
-            if msg.sender != self.id and msg.seq > self.heard_upto.get(msg.sender, 0):
-                self.estimates.setdefault(msg.sender, {})[msg.seq] = msg
 
     def on_exit_mail(self, mail: Mail) -> None:
         if mail.tag == "world_alive" and mail.delete:
@@ -114,18 +109,9 @@ class VehicleNode(ProcessShell):
             self.request_exit("no mail", f"nothing from the world for {idle_s:.0f} s")
 
     def _ready(self, tick) -> bool:
-        """Everything tick ``k`` depends on has arrived: its sensing and every counted estimate."""
-        if tick.stop:
-            return True
-        if tick.k not in self.sensing:
-            return False
-        for sender, count in tick.counts.items():
-            if sender == self.id or sender not in tick.alive:
-                continue
-            box = self.estimates.get(sender, {})
-            if any(seq not in box for seq in range(self.heard_upto.get(sender, 0) + 1, count + 1)):
-                return False
-        return True
+        """Everything tick ``k`` depends on has arrived: its sensing (the tick carries the peers'
+        estimates)."""
+        return tick.stop or tick.k in self.sensing
 
     def iterate(self) -> None:
         while self.exit_kind is None:
@@ -151,14 +137,7 @@ class VehicleNode(ProcessShell):
             return
         agent = self.agent
         sensing = self.sensing.pop(tick.k)
-        heard = []
-        for sender in sorted(tick.counts):
-            if sender == self.id or sender not in tick.alive:
-                continue
-            box = self.estimates.get(sender, {})
-            for seq in range(self.heard_upto.get(sender, 0) + 1, tick.counts[sender] + 1):
-                heard.append(box.pop(seq))
-                self.heard_upto[sender] = seq
+        heard = [m for m in map(self.inbox.accept_relayed, tick.relay) if m is not None]
         for m in vehicle_tick(agent, sensing, tick.alive, heard):
             self.pub_est.put(encode(m, self.secret))
         self.log.commit()

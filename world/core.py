@@ -50,10 +50,12 @@ class WorldCore:
         obs = tuple(self.obstacle_wire[i] for i in idx)
         return Sensing(k=self.k, vehicle=vid, t=self.t, obstacles=obs)
 
-    def tick(self, stop: bool = False) -> Tick:
+    def tick(self, stop: bool = False, relay=()) -> Tick:
+        """The current tick's message; ``relay``: the wire bytes of the peer messages the live
+        vehicles broadcast during the previous tick, in (sender, seq) order."""
         return Tick(k=self.k, t=self.t, dt=self.sc.clock.tick_s,
                     counts={vid: self.counts[vid] for vid in sorted(self.counts)}, stop=stop,
-                    alive=tuple(self.alive))
+                    alive=tuple(self.alive), relay=tuple(relay))
 
     def on_result(self, vid: int, k: int, x: np.ndarray, sent: int) -> None:
         """Vehicle ``vid`` finished tick ``k``: its true state at the tick's end and its send count."""

@@ -46,6 +46,8 @@ class WorldNode(ProcessShell):
         self.core = WorldCore(scenario, log=self.log.write)
         self.joined: set[int] = set()
         self.results: dict[int, dict] = {}       # vid -> {"truth": x, "ack": sent} for current k
+        self.relay_box: dict[int, dict[int, bytes]] = {}   # sender -> seq -> wire bytes not yet relayed
+        self.relay: list[bytes] = []             # the peer messages the next Tick carries
         self.done_acks: set[int] = set()
         self.stop_signal: str | None = None
         self.death_wall: dict[int, float] = {}
@@ -62,6 +64,7 @@ class WorldNode(ProcessShell):
     def on_startup(self) -> None:
         self.subscribe(keys.ACK_ALL, "ack")
         self.subscribe(keys.TRUTH_ALL, "truth")
+        self.subscribe(keys.ESTIMATE_ALL, "estimate")     # relayed to the vehicles in the next Tick
         self.subscribe(keys.TELEMETRY_ALL, "telemetry")
         self.subscribe_liveliness(keys.alive("vehicle", 0).rsplit("/", 1)[0] + "/*", "alive")
         self.pub_tick = self.publisher(keys.TICK)
@@ -110,6 +113,9 @@ class WorldNode(ProcessShell):
                 self.results.setdefault(msg.sender, {})["sent"] = msg.sent
         elif mail.tag == "telemetry":
             self.log.write("telemetry", vehicle=msg.sender, k=msg.k, t=msg.t, **{"fields": msg.fields})
+        elif mail.tag == "estimate":
+            if msg.sender in self.core.alive and msg.seq > self.core.counts[msg.sender]:
+                self.relay_box.setdefault(msg.sender, {})[msg.seq] = mail.payload
         elif mail.tag == "truth" and msg.k == self.core.k:
             self.results.setdefault(msg.sender, {})["x"] = np.asarray(msg.x, float)
 
@@ -128,9 +134,27 @@ class WorldNode(ProcessShell):
                 self.on_new_mail(mail)
         return True
 
+    def _answered(self, vid: int) -> bool:
+        """Vehicle ``vid`` sent its truth and ack of the current tick and every estimate it counts."""
+        r = self.results.get(vid)
+        if r is None or "x" not in r or "sent" not in r:
+            return False
+        box = self.relay_box.get(vid, {})
+        return all(seq in box for seq in range(self.core.counts[vid] + 1, r["sent"] + 1))
+
     def _tick_complete(self) -> bool:
-        return all(vid in self.results and "x" in self.results[vid] and "sent" in self.results[vid]
-                   for vid in self.core.alive)
+        return all(self._answered(vid) for vid in self.core.alive)
+
+    def _collect_relay(self, before: dict[int, int]) -> list[bytes]:
+        """The estimates the live vehicles sent during the tick just closed (seq after ``before``
+        up to their acked count), in (sender, seq) order; every other held message is dropped."""
+        core = self.core
+        out: list[bytes] = []
+        for vid in sorted(core.alive):
+            box = self.relay_box.get(vid, {})
+            out.extend(box.pop(seq) for seq in range(before[vid] + 1, core.counts[vid] + 1))
+        self.relay_box = {vid: box for vid, box in self.relay_box.items() if vid in core.alive and box}
+        return out
 
     def _info(self) -> None:
         sc = self.sc
@@ -165,16 +189,18 @@ class WorldNode(ProcessShell):
             self.results = {}
             for vid in core.alive:
                 self.pub_sensing[vid].put(encode(core.sensing(vid), self.secret))
-            self.pub_tick.put(encode(core.tick(), self.secret))
+            self.pub_tick.put(encode(core.tick(relay=self.relay), self.secret))
             if not self._pump(self._tick_complete, clock.ack_timeout_s):
                 if self.stop_signal:
                     return f"signal {self.stop_signal}"
                 for vid in list(core.alive):
-                    if not ("x" in self.results.get(vid, {}) and "sent" in self.results.get(vid, {})):
+                    if not self._answered(vid):
                         self._death(vid, "tick timeout")
+            before = dict(core.counts)
             for vid in core.alive:
                 r = self.results[vid]
                 core.on_result(vid, core.k, r["x"], r["sent"])
+            self.relay = self._collect_relay(before)
             k_closed = core.k
             done = core.end_tick()
             self.log.commit()

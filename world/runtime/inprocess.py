@@ -35,8 +35,9 @@ def run_inprocess(scenario, run_dir: Path, *, progress=None, key: bytes | None =
         in_flight: list[bytes] = []          # estimates broadcast during the previous tick
         t0 = time.monotonic()
         while True:
-            tick = cast(Tick, decode(encode(world.tick(), key), key, expect="tick"))
-            heard = [cast(Estimate, decode(b, key, expect=PEER_TYPES)) for b in in_flight]
+            # the world relays the previous tick's peer messages inside the tick (as over zenoh)
+            tick = cast(Tick, decode(encode(world.tick(relay=in_flight), key), key, expect="tick"))
+            heard = [cast(Estimate, decode(b, key, expect=PEER_TYPES)) for b in tick.relay]
             in_flight = []
             for vid in tick.alive:
                 agent = agents[vid]
