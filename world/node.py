@@ -48,6 +48,7 @@ class WorldNode(ProcessShell):
         self.results: dict[int, dict] = {}       # vid -> {"truth": x, "ack": sent} for current k
         self.relay_box: dict[int, dict[int, bytes]] = {}   # sender -> seq -> wire bytes not yet relayed
         self.relay: list[bytes] = []             # the peer messages the next Tick carries
+        self.pending: set[int] = set()           # live vehicles the current tick still waits for
         self.done_acks: set[int] = set()
         self.stop_signal: str | None = None
         self.death_wall: dict[int, float] = {}
@@ -111,13 +112,16 @@ class WorldNode(ProcessShell):
                 self.done_acks.add(msg.sender)
             elif msg.k == self.core.k:
                 self.results.setdefault(msg.sender, {})["sent"] = msg.sent
+                self._note(msg.sender)
         elif mail.tag == "telemetry":
             self.log.write("telemetry", vehicle=msg.sender, k=msg.k, t=msg.t, **{"fields": msg.fields})
         elif mail.tag == "estimate":
             if msg.sender in self.core.alive and msg.seq > self.core.counts[msg.sender]:
                 self.relay_box.setdefault(msg.sender, {})[msg.seq] = mail.payload
+                self._note(msg.sender)
         elif mail.tag == "truth" and msg.k == self.core.k:
             self.results.setdefault(msg.sender, {})["x"] = np.asarray(msg.x, float)
+            self._note(msg.sender)
 
     # -- main loop ---------------------------------------------------------------------------
     def _pump(self, until, timeout_s: float) -> bool:
@@ -142,8 +146,13 @@ class WorldNode(ProcessShell):
         box = self.relay_box.get(vid, {})
         return all(seq in box for seq in range(self.core.counts[vid] + 1, r["sent"] + 1))
 
+    def _note(self, vid: int) -> None:
+        """Mail about ``vid`` arrived: it may have answered the current tick now."""
+        if vid in self.pending and self._answered(vid):
+            self.pending.discard(vid)
+
     def _tick_complete(self) -> bool:
-        return all(self._answered(vid) for vid in self.core.alive)
+        return self.pending.isdisjoint(self.core.alive)
 
     def _collect_relay(self, before: dict[int, int]) -> list[bytes]:
         """The estimates the live vehicles sent during the tick just closed (seq after ``before``
@@ -187,6 +196,7 @@ class WorldNode(ProcessShell):
         while True:
             pacer.wait_for(core.k)
             self.results = {}
+            self.pending = set(core.alive)
             for vid in core.alive:
                 self.pub_sensing[vid].put(encode(core.sensing(vid), self.secret))
             self.pub_tick.put(encode(core.tick(relay=self.relay), self.secret))
