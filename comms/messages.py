@@ -151,7 +151,8 @@ class _Vec:
     n: int
 
     def __call__(self, v: Any, name: str, strict: bool) -> tuple[float, ...]:
-        if strict and type(v) is list and len(v) == self.n and _all_finite_floats(v):
+        if (type(v) is list or (not strict and type(v) is tuple)) and len(v) == self.n \
+                and _all_finite_floats(v):
             return tuple(v)           # the common case, decided in bulk; anything else below
         items = _seq(v, name, strict)
         if len(items) != self.n:
@@ -192,8 +193,8 @@ class _IntTuple:
     hi: int
 
     def __call__(self, v: Any, name: str, strict: bool) -> tuple[int, ...]:
-        if (strict and type(v) is list and len(v) <= self.max_len and _all_ints_in(v, self.lo, self.hi)
-                and len(set(v)) == len(v)):
+        if ((type(v) is list or (not strict and type(v) is tuple)) and len(v) <= self.max_len
+                and _all_ints_in(v, self.lo, self.hi) and len(set(v)) == len(v)):
             return tuple(v)           # the common case, decided in bulk; anything else below
         items = _seq(v, name, strict)
         if len(items) > self.max_len:
@@ -209,7 +210,7 @@ class _IntMap:
     max_len: int
 
     def __call__(self, v: Any, name: str, strict: bool) -> dict[int, int]:
-        if (strict and type(v) is dict and len(v) <= self.max_len and _all_ints_in(v.keys(), 0, MAX_VID)
+        if (type(v) is dict and len(v) <= self.max_len and _all_ints_in(v.keys(), 0, MAX_VID)
                 and _all_ints_in(v.values(), 0, MAX_COUNT)):
             return dict(sorted(v.items()))   # the common case, decided in bulk; anything else below
         m = _map(v, name, strict)
