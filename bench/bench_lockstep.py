@@ -5,7 +5,7 @@ HMAC, lockstep bookkeeping), but every vehicle's model is a stand-in (:class:`Nu
 no physics, no estimation and no guidance: it keeps its initial state and broadcasts an estimate on
 the real agent's schedule (every ``channel.min_interval_s``), so the traffic per tick is the real
 one (a tick carrying the peers' estimates of the previous tick, relayed by the world, and a sensing
-message into every vehicle; a truth, an ack and its own estimates out). What is left is the
+message into every vehicle; a truth with its send count and its own estimates out). What is left is the
 protocol's own cost, and how it grows with the fleet.
 
     python bench/bench_lockstep.py [--sizes 4,16,32] [--ticks 200] [--tick-s 1.0] [--inprocess]

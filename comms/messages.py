@@ -115,7 +115,7 @@ def _map(v: Any, name: str, strict: bool) -> Mapping:
     return v
 
 
-def _all_finite_floats(items: list) -> bool:
+def _all_finite_floats(items: list | tuple) -> bool:
     """Every item is exactly a float and finite (a sum of floats is finite only if each one is; an
     overflowing sum of finite floats answers False and leaves the item-by-item check to decide)."""
     if not all(type(x) is float for x in items):
@@ -419,14 +419,16 @@ class Sensing(Message):
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
 class Truth(Message):
-    """A vehicle's true 12-state at tick ``k`` (for the world's logs and sensing)."""
+    """A vehicle's result of tick ``k``: its true 12-state at the tick's end (for the world's logs
+    and sensing) and ``sent``, its cumulative Estimate count after the tick (what closes the tick)."""
 
     TYPE: ClassVar[str] = "truth"
     sender: int
     k: int
     t: float
     x: tuple[float, ...]
-    SPEC: ClassVar[dict[str, Any]] = {"sender": VID, "k": COUNT, "t": TIME, "x": _Vec(12)}
+    sent: int
+    SPEC: ClassVar[dict[str, Any]] = {"sender": VID, "k": COUNT, "t": TIME, "x": _Vec(12), "sent": COUNT}
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -453,7 +455,8 @@ class Tick(Message):
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
 class Ack(Message):
-    """A vehicle's acknowledgement of tick ``k``; ``sent`` = cumulative Estimate count after it."""
+    """A vehicle's acknowledgement of tick ``k``; ``sent`` = cumulative Estimate count after it.
+    Sent for the stop tick (``status="done"``); a normal tick's result is its :class:`Truth`."""
 
     TYPE: ClassVar[str] = "ack"
     sender: int

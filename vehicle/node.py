@@ -9,7 +9,8 @@ a tick once everything it depends on has arrived). Lockstep protocol, per tick `
    per vehicle and tick instead of one per estimate and receiver);
 2. the vehicle waits until it holds its sensing and the tick; it hears the relayed estimates in
    (sender, seq) order, runs its samples and publishes the estimates it broadcast (to the world),
-   then ``Truth(k)`` and ``Ack(k, sent)``.
+   then ``Truth(k)``: its true state and its cumulative estimate count (the stop tick gets an
+   ``Ack(done)``).
 
 The vehicle exits when the world says stop, when the world's liveliness token disappears (the
 world died), or on SIGTERM/SIGINT; its log is flushed on every exit path.
@@ -142,8 +143,7 @@ class VehicleNode(ProcessShell):
             self.pub_est.put(encode(m, self.secret))
         self.log.commit()
         self.pub_truth.put(encode(Truth(sender=self.id, k=tick.k, t=agent.t,
-                                        x=tuple(float(v) for v in agent.truth)), self.secret))
-        self.pub_ack.put(encode(Ack(sender=self.id, k=tick.k, sent=agent.seq, status="ok"), self.secret))
+                                        x=tuple(float(v) for v in agent.truth), sent=agent.seq), self.secret))
         if tick.k % self.telemetry_every == 0:
             self.pub_tel.put(encode(Telemetry(sender=self.id, k=tick.k, t=agent.t, fields=agent.telemetry()),
                                     self.secret))

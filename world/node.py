@@ -45,7 +45,7 @@ class WorldNode(ProcessShell):
         self.progress_every_s = progress_every_s
         self.core = WorldCore(scenario, log=self.log.write)
         self.joined: set[int] = set()
-        self.results: dict[int, dict] = {}       # vid -> {"truth": x, "ack": sent} for current k
+        self.results: dict[int, dict] = {}       # vid -> {"x": truth, "sent": count} for current k
         self.relay_box: dict[int, dict[int, bytes]] = {}   # sender -> seq -> wire bytes not yet relayed
         self.relay: list[bytes] = []             # the peer messages the next Tick carries
         self.pending: set[int] = set()           # live vehicles the current tick still waits for
@@ -110,7 +110,7 @@ class WorldNode(ProcessShell):
         if mail.tag == "ack":
             if msg.status == "done":
                 self.done_acks.add(msg.sender)
-            elif msg.k == self.core.k:
+            elif msg.k == self.core.k:    # (a normal tick's count comes with its Truth)
                 self.results.setdefault(msg.sender, {})["sent"] = msg.sent
                 self._note(msg.sender)
         elif mail.tag == "telemetry":
@@ -120,7 +120,7 @@ class WorldNode(ProcessShell):
                 self.relay_box.setdefault(msg.sender, {})[msg.seq] = mail.payload
                 self._note(msg.sender)
         elif mail.tag == "truth" and msg.k == self.core.k:
-            self.results.setdefault(msg.sender, {})["x"] = np.asarray(msg.x, float)
+            self.results[msg.sender] = {"x": np.asarray(msg.x, float), "sent": msg.sent}
             self._note(msg.sender)
 
     # -- main loop ---------------------------------------------------------------------------
@@ -139,7 +139,7 @@ class WorldNode(ProcessShell):
         return True
 
     def _answered(self, vid: int) -> bool:
-        """Vehicle ``vid`` sent its truth and ack of the current tick and every estimate it counts."""
+        """Vehicle ``vid`` sent the current tick's truth (with its count) and every estimate it counts."""
         r = self.results.get(vid)
         if r is None or "x" not in r or "sent" not in r:
             return False
