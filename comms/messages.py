@@ -43,6 +43,7 @@ MAX_TELEMETRY_FIELDS = 64
 MAX_TELEMETRY_KEY = 64
 MAX_STATUS = 32
 MAX_FRAME_PAYLOAD = 2048
+MAX_RELAY = 4096          # peer messages bundled in one Tick (the Tick's MAX_BYTES binds first)
 COV_SYMMETRY_RTOL = 1e-6
 COV_SYMMETRY_ATOL = 1e-9
 REASONS = frozenset({"malformed", "version", "schema", "nonfinite", "oversize", "auth", "type"})
@@ -114,6 +115,19 @@ def _map(v: Any, name: str, strict: bool) -> Mapping:
     return v
 
 
+def _all_finite_floats(items: list | tuple) -> bool:
+    """Every item is exactly a float and finite (a sum of floats is finite only if each one is; an
+    overflowing sum of finite floats answers False and leaves the item-by-item check to decide)."""
+    if not all(type(x) is float for x in items):
+        return False
+    total = sum(items)
+    return total - total == 0.0
+
+
+def _all_ints_in(items, lo: int, hi: int) -> bool:
+    return all(type(x) is int and lo <= x <= hi for x in items)
+
+
 @dataclasses.dataclass(frozen=True)
 class _Int:
     lo: int
@@ -137,6 +151,9 @@ class _Vec:
     n: int
 
     def __call__(self, v: Any, name: str, strict: bool) -> tuple[float, ...]:
+        if (type(v) is list or (not strict and type(v) is tuple)) and len(v) == self.n \
+                and _all_finite_floats(v):
+            return tuple(v)           # the common case, decided in bulk; anything else below
         items = _seq(v, name, strict)
         if len(items) != self.n:
             raise MessageError("schema", f"{name} must have {self.n} elements, got {len(items)}")
@@ -176,6 +193,9 @@ class _IntTuple:
     hi: int
 
     def __call__(self, v: Any, name: str, strict: bool) -> tuple[int, ...]:
+        if ((type(v) is list or (not strict and type(v) is tuple)) and len(v) <= self.max_len
+                and _all_ints_in(v, self.lo, self.hi) and len(set(v)) == len(v)):
+            return tuple(v)           # the common case, decided in bulk; anything else below
         items = _seq(v, name, strict)
         if len(items) > self.max_len:
             raise MessageError("schema", f"{name} has more than {self.max_len} elements")
@@ -190,6 +210,9 @@ class _IntMap:
     max_len: int
 
     def __call__(self, v: Any, name: str, strict: bool) -> dict[int, int]:
+        if (type(v) is dict and len(v) <= self.max_len and _all_ints_in(v.keys(), 0, MAX_VID)
+                and _all_ints_in(v.values(), 0, MAX_COUNT)):
+            return dict(sorted(v.items()))   # the common case, decided in bulk; anything else below
         m = _map(v, name, strict)
         if len(m) > self.max_len:
             raise MessageError("schema", f"{name} has more than {self.max_len} entries")
@@ -244,6 +267,19 @@ class _Bytes:
         if not 0 < len(v) <= self.max_len:
             raise MessageError("schema", f"{name} must hold 1..{self.max_len} bytes")
         return v
+
+
+@dataclasses.dataclass(frozen=True)
+class _BytesTuple:
+    """Up to ``max_len`` byte strings of 1..``max_each`` bytes (relayed wire messages)."""
+    max_len: int
+    max_each: int
+
+    def __call__(self, v: Any, name: str, strict: bool) -> tuple[bytes, ...]:
+        items = _seq(v, name, strict)
+        if len(items) > self.max_len:
+            raise MessageError("schema", f"{name} has more than {self.max_len} elements")
+        return tuple(_Bytes(self.max_each)(x, f"{name}[{i}]", strict) for i, x in enumerate(items))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -383,20 +419,25 @@ class Sensing(Message):
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
 class Truth(Message):
-    """A vehicle's true 12-state at tick ``k`` (for the world's logs and sensing)."""
+    """A vehicle's result of tick ``k``: its true 12-state at the tick's end (for the world's logs
+    and sensing) and ``sent``, its cumulative Estimate count after the tick (what closes the tick)."""
 
     TYPE: ClassVar[str] = "truth"
     sender: int
     k: int
     t: float
     x: tuple[float, ...]
-    SPEC: ClassVar[dict[str, Any]] = {"sender": VID, "k": COUNT, "t": TIME, "x": _Vec(12)}
+    sent: int
+    SPEC: ClassVar[dict[str, Any]] = {"sender": VID, "k": COUNT, "t": TIME, "x": _Vec(12), "sent": COUNT}
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
 class Tick(Message):
     """The coordinator's tick. ``counts[s]`` = cumulative Estimate messages sender ``s`` has
-    published up to the end of the previous tick."""
+    published up to the end of the previous tick. ``relay``: the peer messages (Estimate or Frame
+    wire bytes, as their senders encoded them) the live vehicles broadcast during the previous
+    tick, in (sender, seq) order: the world collects them and hands every vehicle one bundle
+    (covered by this message's tag; the world checked each one's own on receipt)."""
 
     TYPE: ClassVar[str] = "tick"
     k: int
@@ -405,14 +446,17 @@ class Tick(Message):
     counts: dict[int, int] = dataclasses.field(default_factory=dict)
     stop: bool = False
     alive: tuple[int, ...] = ()
+    relay: tuple[bytes, ...] = ()
     SPEC: ClassVar[dict[str, Any]] = {"k": COUNT, "t": TIME, "dt": _Float(lo=0.0, lo_open=True),
                                       "counts": _IntMap(MAX_VID + 1), "stop": _Bool(),
-                                      "alive": _IntTuple(MAX_VID + 1, 0, MAX_VID)}
+                                      "alive": _IntTuple(MAX_VID + 1, 0, MAX_VID),
+                                      "relay": _BytesTuple(MAX_RELAY, MAX_BYTES)}
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
 class Ack(Message):
-    """A vehicle's acknowledgement of tick ``k``; ``sent`` = cumulative Estimate count after it."""
+    """A vehicle's acknowledgement of tick ``k``; ``sent`` = cumulative Estimate count after it.
+    Sent for the stop tick (``status="done"``); a normal tick's result is its :class:`Truth`."""
 
     TYPE: ClassVar[str] = "ack"
     sender: int
@@ -451,11 +495,25 @@ def encode(msg: Message, key: bytes | None = None) -> bytes:
     if not isinstance(msg, Message) or type(msg).TYPE not in TYPES:
         raise MessageError("type", f"not a message: {type(msg).__name__}")
     body = msg.body()
-    tag = auth.tag(key, _signed_part(SCHEMA_VERSION, msg.TYPE, body)) if key is not None else None
-    data = msgpack.packb([SCHEMA_VERSION, msg.TYPE, body, tag], use_bin_type=True)
+    if key is None:
+        data = msgpack.packb([SCHEMA_VERSION, msg.TYPE, body, None], use_bin_type=True)
+    else:   # the envelope is the signed 3-array with a 4th element: the same bytes, packed once
+        signed = _signed_part(SCHEMA_VERSION, msg.TYPE, body)
+        data = b"\x94" + signed[1:] + msgpack.packb(auth.tag(key, signed), use_bin_type=True)
     if len(data) > MAX_BYTES:
         raise MessageError("oversize", f"{len(data)} bytes > {MAX_BYTES}")
     return data
+
+
+def _signed_bytes(data, version: Any, type_: Any, body: Any, tag: bytes) -> bytes:
+    """The bytes the tag must cover: ``[version, type, body]`` as a 3-array. Taken from the wire
+    bytes themselves when the envelope is a fixarray of 4 that ends with the tag packed as the
+    encoder packs it (no re-packing of the body); re-packed otherwise."""
+    packed_tag = msgpack.packb(tag, use_bin_type=True)
+    raw = bytes(data)
+    if raw[:1] == b"\x94" and raw.endswith(packed_tag):
+        return b"\x93" + raw[1:len(raw) - len(packed_tag)]
+    return _signed_part(version, type_, body)
 
 
 def _no_duplicates(pairs: list[tuple[Any, Any]]) -> dict:
@@ -493,7 +551,7 @@ def _decode(data: Any, key: bytes | None, expect: str | set | frozenset | None) 
     if key is not None:
         if tag is None:
             raise MessageError("auth", "missing tag")
-        if not auth.verify(key, _signed_part(version, type_, body), tag):
+        if not auth.verify(key, _signed_bytes(data, version, type_, body, tag), tag):
             raise MessageError("auth", "bad tag")
     cls = TYPES.get(type_)
     if cls is None:

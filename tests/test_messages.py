@@ -34,9 +34,10 @@ def samples():
             {"kind": "ellipse", "cx": -1.0, "cy": 9.0, "semi_major": 4.0, "semi_minor": 2.0,
              "heading": -1.0})),
         Sensing(k=0, vehicle=0, t=0.0),
-        Truth(sender=1, k=10, t=1.0, x=np.arange(12, dtype=float)),
+        Truth(sender=1, k=10, t=1.0, x=np.arange(12, dtype=float), sent=3),
         Tick(k=5, t=0.5, dt=0.1, counts={2: 3, 0: 1}, stop=False, alive=(0, 2)),
         Tick(k=6, t=0.6, dt=0.1, stop=True),
+        Tick(k=7, t=0.7, dt=0.1, counts={0: 2}, alive=(0,), relay=(encode(estimate(), KEY), b"\x01")),
         Ack(sender=2, k=5, sent=3, status="ok"),
         Ack(sender=2, k=6, sent=3, status="error:ukf diverged"),
         Telemetry(sender=4, k=9, t=0.9, fields={"d_min": 3.5, "f_par": -0.2}),
@@ -203,8 +204,8 @@ def bad_bodies():
         ("sensing", dict(sens, obstacles=[circle] * (MAX_OBSTACLES + 1)), "schema"),
         ("sensing", dict(sens, obstacles=[[1.0, 2.0]]), "schema"),
         ("sensing", dict(sens, vehicle=5000), "schema"),
-        ("truth", {"sender": 1, "k": 1, "t": 0.0, "x": [0.0] * 11}, "schema"),
-        ("truth", {"sender": 1, "k": 1, "t": 0.0, "x": [0.0] * 11 + [math.nan]}, "nonfinite"),
+        ("truth", {"sender": 1, "k": 1, "t": 0.0, "sent": 0, "x": [0.0] * 11}, "schema"),
+        ("truth", {"sender": 1, "k": 1, "t": 0.0, "sent": 0, "x": [0.0] * 11 + [math.nan]}, "nonfinite"),
         ("tick", {"k": 1, "t": 0.0, "dt": 0.0, "counts": {}, "stop": False, "alive": []}, "schema"),
         ("tick", {"k": 1, "t": 0.0, "dt": 0.1, "counts": {"1": 2}, "stop": False, "alive": []}, "schema"),
         ("tick", {"k": 1, "t": 0.0, "dt": 0.1, "counts": {1: -2}, "stop": False, "alive": []}, "schema"),
@@ -325,3 +326,41 @@ def test_fuzz_one_estimate_field(field, value):
     except MessageError:
         return
     assert getattr(msg, field) == value or list(getattr(msg, field)) == value
+
+
+def test_bulk_validation_paths_decide_like_the_item_by_item_ones():
+    """The fast paths of the decoder (all floats finite, all ints in range, decided in bulk) accept
+    exactly what the item-by-item checks accept and leave every rejection to them."""
+    body = estimate().body()
+    big = dict(body, pos=[1e308, 1e308, 1e308])                 # a sum that overflows: still valid
+    assert decode(raw(1, "estimate", big, key=KEY), KEY).pos == (1e308, 1e308, 1e308)
+    assert reason(raw(1, "estimate", dict(body, pos=[0.0, float("inf"), 0.0]), key=KEY), KEY) == "nonfinite"
+    assert reason(raw(1, "estimate", dict(body, pos=[0.0, 1, 0.0]), key=KEY), KEY) == "schema"
+    tick = Tick(k=3, t=3.0, dt=1.0, counts={0: 1, 1: 2}, alive=(0, 1)).body()
+    assert reason(raw(1, "tick", dict(tick, alive=[0, 0]), key=KEY), KEY) == "schema"      # duplicate
+    assert reason(raw(1, "tick", dict(tick, alive=[0, True]), key=KEY), KEY) == "schema"   # a bool
+    assert reason(raw(1, "tick", dict(tick, counts={0: -1}), key=KEY), KEY) == "schema"
+    assert decode(raw(1, "tick", dict(tick, counts={1: 2, 0: 1}), key=KEY), KEY).counts == {0: 1, 1: 2}
+
+
+def test_the_tag_covers_the_wire_bytes_of_version_type_and_body():
+    msg = estimate()
+    data = encode(msg, KEY)
+    body = msg.body()
+    assert data == msgpack.packb([1, "estimate", body, auth.tag(KEY, msgpack.packb([1, "estimate", body],
+                                                                                      use_bin_type=True))],
+                                 use_bin_type=True)
+    # a tag packed as bin16 instead of bin8 (another encoder): checked against the re-packed body
+    tag = msgpack.unpackb(data)[3]
+    other = data[:-34] + b"\xc5\x00\x20" + tag
+    assert decode(other, KEY) == msg
+
+
+def test_a_tick_relays_peer_messages_as_bytes():
+    inner = encode(estimate(), KEY)
+    t = decode(encode(Tick(k=1, t=1.0, dt=1.0, relay=[inner]), KEY), KEY)
+    assert t.relay == (inner,) and decode(t.relay[0], KEY) == estimate()
+    body = Tick(k=1, t=1.0, dt=1.0).body()
+    assert reason(raw(1, "tick", dict(body, relay=[b""]), key=KEY), KEY) == "schema"      # empty
+    assert reason(raw(1, "tick", dict(body, relay=["x"]), key=KEY), KEY) == "schema"      # not bytes
+    assert reason(raw(1, "tick", dict(body, relay=b"x"), key=KEY), KEY) == "schema"       # not an array

@@ -4,11 +4,13 @@ Shaped like a MOOS app: :meth:`on_startup` (session, subscriptions, publishers, 
 :meth:`on_new_mail` (validate through the one :class:`Inbox`, file by kind) and :meth:`iterate` (run
 a tick once everything it depends on has arrived). Lockstep protocol, per tick ``k``:
 
-1. the world publishes ``Sensing(k)`` for this vehicle and ``Tick(k)`` with every sender's
-   cumulative estimate count at the end of tick ``k-1``;
-2. the vehicle waits until it holds its sensing and, from every live peer, every estimate up to
-   that count; it hears them in (sender, seq) order, runs its samples and publishes the estimates it
-   broadcast, then ``Truth(k)`` and ``Ack(k, sent)``.
+1. the world publishes ``Sensing(k)`` for this vehicle and ``Tick(k)``, which carries the peer
+   estimates the live vehicles broadcast during tick ``k-1`` (the world relays them: one message
+   per vehicle and tick instead of one per estimate and receiver);
+2. the vehicle waits until it holds its sensing and the tick; it hears the relayed estimates in
+   (sender, seq) order, runs its samples and publishes the estimates it broadcast (to the world),
+   then ``Truth(k)``: its true state and its cumulative estimate count (the stop tick gets an
+   ``Ack(done)``).
 
 The vehicle exits when the world says stop, when the world's liveliness token disappears (the
 world died), or on SIGTERM/SIGINT; its log is flushed on every exit path.
@@ -21,10 +23,10 @@ from pathlib import Path
 import numpy as np
 
 from comms import keys, monitor
-from comms.messages import Ack, Estimate, Sensing, Telemetry, Tick, Truth, encode
+from comms.messages import Ack, Sensing, Telemetry, Tick, Truth, encode
 from comms.runfolder import RunFolder
 from comms.runlog import LogWriter
-from comms.session import Mail, wait_matching
+from comms.session import Mail, has_subscribers, wait_matching
 from comms.shell import ProcessShell
 from vehicle import kernels
 from vehicle import state as S
@@ -35,12 +37,11 @@ from vehicle.tick import vehicle_tick
 def monitor_record(agent, k: int) -> dict:
     """What this vehicle shows viewers after tick ``k`` (ARCHITECTURE.md, monitor keys)."""
     P = agent.ukf.P
-    peers = []
-    for p in agent.peers.ids():
-        b = agent.peers.beliefs[p]
-        peers.append({"id": int(p), "pos": [float(b.state[0]), float(b.state[1])],
-                      "var": float(np.trace(b.cov[:2, :2])), "age": float(agent.t - b.t_source),
-                      "cov": [float(b.cov[0, 0]), float(b.cov[0, 1]), float(b.cov[1, 1])]})
+    tab = agent.peers
+    pos, var, age, cov = (a.tolist() for a in (tab.positions(), tab.position_vars(), tab.ages(agent.t),
+                                               tab.position_covs()))
+    peers = [{"id": int(p), "pos": pos[i], "var": var[i], "age": age[i], "cov": cov[i]}
+             for i, p in enumerate(tab.ids())]
     c = agent.counts
     return {"vehicle": agent.id, "k": k, "t": agent.t, "xhat": agent.ukf.x, "P_diag": np.diag(P),
             "P_xy": P[np.ix_([S.X, S.Y], [S.X, S.Y])].ravel(), "peers": peers, "tx": c.get("tx", 0),
@@ -64,8 +65,6 @@ class VehicleNode(ProcessShell):
         self.agent = VehicleAgent(scenario, vid, log=self._log)
         self.ticks: dict[int, Tick] = {}
         self.sensing: dict[int, Sensing] = {}
-        self.estimates: dict[int, dict[int, Estimate]] = {}   # sender -> seq -> Estimate
-        self.heard_upto: dict[int, int] = {}                 # sender -> last seq heard
         self.next_k = 0
         self.telemetry_every = 10   # ticks
 
@@ -73,7 +72,6 @@ class VehicleNode(ProcessShell):
     def on_startup(self) -> None:
         self.subscribe(keys.TICK, "tick")
         self.subscribe(keys.sensing(self.id), "sensing")
-        self.subscribe(keys.ESTIMATE_ALL, "estimate")
         self.subscribe_liveliness(keys.alive("world", 0), "world_alive")
         self.pub_est = self.publisher(keys.estimate(self.id))
         self.pub_truth = self.publisher(keys.truth(self.id))
@@ -102,9 +100,6 @@ class VehicleNode(ProcessShell):
         elif mail.tag == "sensing":
             if msg.k >= self.next_k:
                 self.sensing[msg.k] = msg
-        elif mail.tag == "estimate":
-            if msg.sender != self.id and msg.seq > self.heard_upto.get(msg.sender, 0):
-                self.estimates.setdefault(msg.sender, {})[msg.seq] = msg
 
     def on_exit_mail(self, mail: Mail) -> None:
         if mail.tag == "world_alive" and mail.delete:
@@ -115,18 +110,9 @@ class VehicleNode(ProcessShell):
             self.request_exit("no mail", f"nothing from the world for {idle_s:.0f} s")
 
     def _ready(self, tick) -> bool:
-        """Everything tick ``k`` depends on has arrived: its sensing and every counted estimate."""
-        if tick.stop:
-            return True
-        if tick.k not in self.sensing:
-            return False
-        for sender, count in tick.counts.items():
-            if sender == self.id or sender not in tick.alive:
-                continue
-            box = self.estimates.get(sender, {})
-            if any(seq not in box for seq in range(self.heard_upto.get(sender, 0) + 1, count + 1)):
-                return False
-        return True
+        """Everything tick ``k`` depends on has arrived: its sensing (the tick carries the peers'
+        estimates)."""
+        return tick.stop or tick.k in self.sensing
 
     def iterate(self) -> None:
         while self.exit_kind is None:
@@ -152,24 +138,17 @@ class VehicleNode(ProcessShell):
             return
         agent = self.agent
         sensing = self.sensing.pop(tick.k)
-        heard = []
-        for sender in sorted(tick.counts):
-            if sender == self.id or sender not in tick.alive:
-                continue
-            box = self.estimates.get(sender, {})
-            for seq in range(self.heard_upto.get(sender, 0) + 1, tick.counts[sender] + 1):
-                heard.append(box.pop(seq))
-                self.heard_upto[sender] = seq
+        heard = [m for m in map(self.inbox.accept_relayed, tick.relay) if m is not None]
         for m in vehicle_tick(agent, sensing, tick.alive, heard):
             self.pub_est.put(encode(m, self.secret))
         self.log.commit()
         self.pub_truth.put(encode(Truth(sender=self.id, k=tick.k, t=agent.t,
-                                        x=tuple(float(v) for v in agent.truth)), self.secret))
-        self.pub_ack.put(encode(Ack(sender=self.id, k=tick.k, sent=agent.seq, status="ok"), self.secret))
+                                        x=tuple(float(v) for v in agent.truth), sent=agent.seq), self.secret))
         if tick.k % self.telemetry_every == 0:
             self.pub_tel.put(encode(Telemetry(sender=self.id, k=tick.k, t=agent.t, fields=agent.telemetry()),
                                     self.secret))
-        self.pub_mon.put(monitor.encode("vehicle", **monitor_record(agent, tick.k), frames=self.frames))
+        if has_subscribers(self.pub_mon):   # a viewer listens: build the record, else skip it
+            self.pub_mon.put(monitor.encode("vehicle", **monitor_record(agent, tick.k), frames=self.frames))
         self.frames = []
         self.next_k = tick.k + 1
         for k in [k for k in self.sensing if k < self.next_k]:

@@ -20,7 +20,7 @@ from comms.messages import encode
 from comms.monitor import member_zid
 from comms.runfolder import RunFolder, dumps
 from comms.runlog import LogWriter
-from comms.session import Mail, wait_matching
+from comms.session import Mail, has_subscribers, wait_matching
 from comms.shell import ProcessShell
 from world.clock import Pacer
 from world.core import WorldCore
@@ -45,7 +45,10 @@ class WorldNode(ProcessShell):
         self.progress_every_s = progress_every_s
         self.core = WorldCore(scenario, log=self.log.write)
         self.joined: set[int] = set()
-        self.results: dict[int, dict] = {}       # vid -> {"truth": x, "ack": sent} for current k
+        self.results: dict[int, dict] = {}       # vid -> {"x": truth, "sent": count} for current k
+        self.relay_box: dict[int, dict[int, bytes]] = {}   # sender -> seq -> wire bytes not yet relayed
+        self.relay: list[bytes] = []             # the peer messages the next Tick carries
+        self.pending: set[int] = set()           # live vehicles the current tick still waits for
         self.done_acks: set[int] = set()
         self.stop_signal: str | None = None
         self.death_wall: dict[int, float] = {}
@@ -62,6 +65,7 @@ class WorldNode(ProcessShell):
     def on_startup(self) -> None:
         self.subscribe(keys.ACK_ALL, "ack")
         self.subscribe(keys.TRUTH_ALL, "truth")
+        self.subscribe(keys.ESTIMATE_ALL, "estimate")     # relayed to the vehicles in the next Tick
         self.subscribe(keys.TELEMETRY_ALL, "telemetry")
         self.subscribe_liveliness(keys.alive("vehicle", 0).rsplit("/", 1)[0] + "/*", "alive")
         self.pub_tick = self.publisher(keys.TICK)
@@ -106,12 +110,18 @@ class WorldNode(ProcessShell):
         if mail.tag == "ack":
             if msg.status == "done":
                 self.done_acks.add(msg.sender)
-            elif msg.k == self.core.k:
+            elif msg.k == self.core.k:    # (a normal tick's count comes with its Truth)
                 self.results.setdefault(msg.sender, {})["sent"] = msg.sent
+                self._note(msg.sender)
         elif mail.tag == "telemetry":
             self.log.write("telemetry", vehicle=msg.sender, k=msg.k, t=msg.t, **{"fields": msg.fields})
+        elif mail.tag == "estimate":
+            if msg.sender in self.core.alive and msg.seq > self.core.counts[msg.sender]:
+                self.relay_box.setdefault(msg.sender, {})[msg.seq] = mail.payload
+                self._note(msg.sender)
         elif mail.tag == "truth" and msg.k == self.core.k:
-            self.results.setdefault(msg.sender, {})["x"] = np.asarray(msg.x, float)
+            self.results[msg.sender] = {"x": np.asarray(msg.x, float), "sent": msg.sent}
+            self._note(msg.sender)
 
     # -- main loop ---------------------------------------------------------------------------
     def _pump(self, until, timeout_s: float) -> bool:
@@ -128,9 +138,32 @@ class WorldNode(ProcessShell):
                 self.on_new_mail(mail)
         return True
 
+    def _answered(self, vid: int) -> bool:
+        """Vehicle ``vid`` sent the current tick's truth (with its count) and every estimate it counts."""
+        r = self.results.get(vid)
+        if r is None or "x" not in r or "sent" not in r:
+            return False
+        box = self.relay_box.get(vid, {})
+        return all(seq in box for seq in range(self.core.counts[vid] + 1, r["sent"] + 1))
+
+    def _note(self, vid: int) -> None:
+        """Mail about ``vid`` arrived: it may have answered the current tick now."""
+        if vid in self.pending and self._answered(vid):
+            self.pending.discard(vid)
+
     def _tick_complete(self) -> bool:
-        return all(vid in self.results and "x" in self.results[vid] and "sent" in self.results[vid]
-                   for vid in self.core.alive)
+        return self.pending.isdisjoint(self.core.alive)
+
+    def _collect_relay(self, before: dict[int, int]) -> list[bytes]:
+        """The estimates the live vehicles sent during the tick just closed (seq after ``before``
+        up to their acked count), in (sender, seq) order; every other held message is dropped."""
+        core = self.core
+        out: list[bytes] = []
+        for vid in sorted(core.alive):
+            box = self.relay_box.get(vid, {})
+            out.extend(box.pop(seq) for seq in range(before[vid] + 1, core.counts[vid] + 1))
+        self.relay_box = {vid: box for vid, box in self.relay_box.items() if vid in core.alive and box}
+        return out
 
     def _info(self) -> None:
         sc = self.sc
@@ -163,23 +196,27 @@ class WorldNode(ProcessShell):
         while True:
             pacer.wait_for(core.k)
             self.results = {}
+            self.pending = set(core.alive)
             for vid in core.alive:
                 self.pub_sensing[vid].put(encode(core.sensing(vid), self.secret))
-            self.pub_tick.put(encode(core.tick(), self.secret))
+            self.pub_tick.put(encode(core.tick(relay=self.relay), self.secret))
             if not self._pump(self._tick_complete, clock.ack_timeout_s):
                 if self.stop_signal:
                     return f"signal {self.stop_signal}"
                 for vid in list(core.alive):
-                    if not ("x" in self.results.get(vid, {}) and "sent" in self.results.get(vid, {})):
+                    if not self._answered(vid):
                         self._death(vid, "tick timeout")
+            before = dict(core.counts)
             for vid in core.alive:
                 r = self.results[vid]
                 core.on_result(vid, core.k, r["x"], r["sent"])
+            self.relay = self._collect_relay(before)
             k_closed = core.k
             done = core.end_tick()
             self.log.commit()
-            self.mon["truth"].put(monitor.encode("truth", k=k_closed, t=core.t, ids=list(core.alive),
-                                                 x=[core.truth[v] for v in core.alive]))
+            if has_subscribers(self.mon["truth"]):   # only while a viewer listens
+                self.mon["truth"].put(monitor.encode("truth", k=k_closed, t=core.t, ids=list(core.alive),
+                                                     x=[core.truth[v] for v in core.alive]))
             now = time.monotonic()
             if done or now - last_progress >= self.progress_every_s:
                 last_progress = now
