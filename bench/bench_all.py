@@ -260,12 +260,14 @@ def protocol_rows(sizes: list[int], ticks: int) -> list[tuple[str, str, str, str
 
 
 def sweep_wall(jobs: int) -> tuple[float, int]:
-    """Wall time of the loss_delay sweep (subprocess, fresh output folder) and its exit code."""
+    """Wall time of the loss_delay sweep cut to its first 5 seeds (the issue's 60 fleet runs; the
+    file itself has 20 seeds, 240 runs), in a subprocess with a fresh output folder, and its exit
+    code."""
     exp = ROOT / "config" / "experiments" / "loss_delay.toml"
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.monotonic()
         proc = subprocess.run([sys.executable, "-m", "world.runtime.cli", "sweep", str(exp), "--jobs",
-                               str(jobs), "--out", str(Path(tmp) / "sweep")], cwd=ROOT,
+                               str(jobs), "--seeds", "5", "--out", str(Path(tmp) / "sweep")], cwd=ROOT,
                               stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, check=False)
         wall = time.monotonic() - t0
     if proc.returncode:
