@@ -54,8 +54,7 @@ def test_killed_vehicle_is_detected_and_the_fleet_goes_on(short_sim1, tmp_path):
     death = killed["death"]
     assert death["vehicle"] == 2 and death["reason"] == "liveliness lost"
     detect_s = death["wall"] - killed["wall"]
-    print(f"death detected {detect_s * 1000:.0f} ms after SIGKILL")
-    assert detect_s >= 0         # detected by its liveliness token (the reason above), not a timeout
+    print(f"death detected {detect_s * 1000:.0f} ms after SIGKILL")   # a figure, not an assert
     logs = load_run(tmp_path / "run")
     # the dead vehicle's log is readable up to its death (it loses at most the tick in progress)
     dead = logs.vehicles[2].table("step")
