@@ -2,18 +2,17 @@
 
     python bench/sweep_table.py runs/sweep-comms_layout [--out docs/results/comms_layout/table.md]
 
-One row per grid cell of ``SWEEP/results.csv`` (the grid's axes from ``SWEEP/experiment.toml``):
+One row per grid cell of ``SWEEP/results.csv`` (its swept columns, as ``auvfleet compare`` reads them):
 completed runs, successes with the Wilson 95 % interval, and mean [95 % BCa bootstrap interval] over
 seeds of the final formation error, frames per vehicle-minute, age of information and peer error.
 """
 from __future__ import annotations
 
 import argparse
-import csv
-import math
-import tomllib
 from pathlib import Path
 
+from comms_schemes_report import _f   # bench/ is on the path when this runs as a script
+from world.analysis.compare import read_results
 from world.runtime.sweep import interval
 
 METRICS = (("formation_error_final", "final formation error (f)", 3),
@@ -22,25 +21,8 @@ METRICS = (("formation_error_final", "final formation error (f)", 3),
            ("peer_error_mean_m", "peer error (m)", 2))
 
 
-def _f(v):
-    try:
-        x = float(v)
-    except (TypeError, ValueError):
-        return None
-    return x if math.isfinite(x) else None
-
-
-def _flat(d: dict, prefix: str = "") -> list[str]:
-    """Dotted keys of a TOML table (``channel.mac = [...]`` parses as nested tables)."""
-    out = []
-    for k, v in d.items():
-        out += _flat(v, f"{prefix}{k}.") if isinstance(v, dict) else [prefix + k]
-    return out
-
-
 def table(sweep: Path) -> str:
-    keys = _flat(tomllib.loads((sweep / "experiment.toml").read_text()).get("grid", {}))
-    rows = list(csv.DictReader((sweep / "results.csv").open()))
+    keys, rows = read_results(sweep)
     cells: dict[tuple, list[dict]] = {}
     for r in rows:
         if r.get("status") == "completed":
