@@ -403,7 +403,7 @@ def _decode_compact(data: bytes, has_intent: bool, parking: bool, t_now: float |
         "t": unwrap_time(t_mod, t_now, C_T_WRAP) if t_now is not None else t_mod,
         "pos": (x, y, z), "vel": (vx, vy),
         # course and speed over ground stand for heading and speed (not sent)
-        "heading": math.atan2(vy, vx) if (vx or vy) else 0.0, "speed": math.hypot(vx, vy),
+        "heading": math.atan2(vy, vx), "speed": math.hypot(vx, vy),   # atan2(0, 0) = 0
         "sigma_x": sp, "sigma_y": sp, "rho": 0.0, "sigma_v": sv,
         "pos_cov": ((sp * sp, 0.0), (0.0, sp * sp)), "vel_var": sv * sv, "intent": None,
     }
