@@ -1,8 +1,10 @@
 """The ``auvfleet`` command line.
 
   auvfleet run SCENARIO [--seed N] [--out DIR] [--inprocess] [--no-report] [--quiet] [--live [--port P]]
+                        [--foxglove] [--ros2 [--domain N] [--ros2-router ENDPOINT]]
   auvfleet report RUN_DIR
-  auvfleet view RUN_DIR [--out FILE.html] [--mp4 FILE] [--gif FILE] [--dt S]
+  auvfleet view RUN_DIR [--out FILE.html] [--mp4 FILE] [--gif FILE] [--dt S] [--foxglove [--port P]]
+  auvfleet export RUN_DIR [--mcap FILE.mcap] [--rosbag2 DIR] [--parquet DIR] [--force]   (world/interop/cli.py)
   auvfleet sweep EXPERIMENT [--jobs N | --cluster local:N|tcp://HOST:PORT] [--runner processes|inprocess]
                  [--seeds N] [--ship] [--out DIR]
   auvfleet compare SWEEP_DIR --baseline KEY=VALUE [--baseline KEY=VALUE ...] [--metric M ...]
@@ -47,6 +49,11 @@ def cmd_run(args) -> int:
         from world.runtime.launcher import launch
         return launch(sc, rd, quiet=args.quiet)
 
+    from world.interop.cli import wrap_runner      # --foxglove / --ros2 (the interop extra)
+    runner, err = wrap_runner(args, scenario, runner)
+    if err:
+        print(err, file=sys.stderr)
+        return 2
     if args.live and args.live_source == "monitor" and args.inprocess:
         print("error: --live-source monitor needs a zenoh fleet (not --inprocess)", file=sys.stderr)
         return 2
@@ -54,7 +61,7 @@ def cmd_run(args) -> int:
         from world.analysis.view.live import LiveViewError, live_run
         source = args.live_source if args.live_source != "auto" else ("logs" if args.inprocess else "monitor")
         try:
-            record = live_run(scenario, run_dir, runner, port=args.port, hold_s=args.live_hold, source=source,
+            record = live_run(scenario, run_dir, runner, port=args.port or 0, hold_s=args.live_hold, source=source,
                               announce=lambda url: print(f"auvfleet: live view at {url}", file=sys.stderr,
                                                          flush=True))
         except LiveViewError as exc:
@@ -106,6 +113,9 @@ def cmd_view(args) -> int:
     if not (run_dir / "logs").is_dir():
         print(f"error: {run_dir}: not a run folder (no logs/)", file=sys.stderr)
         return 2
+    if args.foxglove:
+        from world.interop.cli import cmd_view_foxglove
+        return cmd_view_foxglove(args)
     if not args.dt > 0:
         print(f"error: --dt must be > 0 (got {args.dt})", file=sys.stderr)
         return 2
@@ -188,6 +198,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="auvfleet", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = ap.add_subparsers(dest="cmd", required=True)
+    from world.interop.cli import add_export_parser, add_run_args, add_view_args
     p = sub.add_parser("run", help="run a scenario as a fleet of processes (or in-process)")
     p.add_argument("scenario", help="scenario TOML file or built-in name (sim1, sim2)")
     p.add_argument("--seed", type=int, default=None, help="override the scenario's seed")
@@ -197,12 +208,14 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--quiet", action="store_true", help="no progress line")
     p.add_argument("--live", action="store_true",
                    help="serve a live view of the run on http://127.0.0.1:PORT/ while it runs")
-    p.add_argument("--port", type=int, default=0, help="--live: loopback port (default: a free one)")
+    p.add_argument("--port", type=int, default=None,
+                   help="--live: loopback port (default: a free one); --foxglove alone: its port (default 8765)")
     p.add_argument("--live-source", choices=("auto", "monitor", "logs"), default="auto",
                    help="--live: the zenoh monitor keys (auto for a process fleet) or the run folder's "
                         "logs (auto with --inprocess)")
     p.add_argument("--live-hold", type=float, default=0.0,
                    help="--live: keep serving this many seconds after the run (the page keeps its data anyway)")
+    add_run_args(p)
     p.set_defaults(fn=cmd_run)
     p = sub.add_parser("view", help="write the interactive replay (HTML) or a video of a run")
     p.add_argument("run_dir")
@@ -212,7 +225,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--dt", type=float, default=1.0, help="simulated seconds between shown samples")
     p.add_argument("--fps", type=int, default=15, help="video frames per second")
     p.add_argument("--speed", type=float, default=20.0, help="video: simulated seconds per video second")
+    add_view_args(p)
     p.set_defaults(fn=cmd_view)
+    add_export_parser(sub)
     p = sub.add_parser("report", help="write metrics.json and figures of a finished run")
     p.add_argument("run_dir")
     p.set_defaults(fn=cmd_report)

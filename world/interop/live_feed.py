@@ -1,0 +1,206 @@
+"""Live interop views (Foxglove WebSocket, ROS 2 over rmw_zenoh) fed while the fleet runs.
+
+The input is what the HTML live view reads (:mod:`world.analysis.view.live`): the zenoh monitor
+key space through :class:`~world.analysis.view.live.MonitorSource` (a process fleet; best effort,
+its callback only enqueues, so the fleet never waits for a viewer) or the run folder's growing logs
+through :class:`~world.analysis.view.live.LogTail` (any runner). :class:`LiveRecords` turns either
+record stream into calls on *sinks*::
+
+    sink.truth(t_ns, vid, x12)                                       true 12-state after a tick / sample
+    sink.estimate(t_ns, vid, xhat12, pdiag12, pxy, peer_rows)        the estimate and the peer beliefs
+    sink.obstacles(polys)                                            outline polygons (once)
+    sink.event(t_ns, level, name, message)                           deaths, the end
+    sink.close()
+
+A sink that raises is dropped (counted in ``LiveRecords.errors``); the fleet goes on.
+"""
+from __future__ import annotations
+
+import json
+import math
+import threading
+from pathlib import Path
+
+from world.interop.records import t_ns
+
+
+def _num(v) -> float:
+    return math.nan if v is None else float(v)
+
+
+class LiveRecords:
+    """Monitor records (``record(rec)``) or log records (``record(source, rec)``) in, sink calls out."""
+
+    def __init__(self, sinks: list) -> None:
+        self.sinks = list(sinks)
+        self.errors: list[str] = []
+        self.obstacles_sent = False
+        self.ended = False
+        self.lock = threading.Lock()
+
+    # -- the view feeds' interface (LogTail calls emit("meta", ...) once; ignored) -----------------
+    def emit(self, event: str, data) -> None:
+        pass
+
+    def _call(self, name: str, *args) -> None:
+        for s in list(self.sinks):
+            try:
+                getattr(s, name)(*args)
+            except Exception as exc:      # a broken viewer never stops the run
+                self.errors.append(f"{type(s).__name__}.{name}: {exc}")
+                self.sinks.remove(s)
+
+    def _obstacles(self, dicts) -> None:
+        if self.obstacles_sent or dicts is None:
+            return
+        from world.analysis.view.data import obstacle_polys
+        self.obstacles_sent = True
+        self._call("obstacles", obstacle_polys([{k: v for k, v in d.items() if k != "id"} for d in dicts]))
+
+    def record(self, *args) -> None:
+        with self.lock:
+            try:
+                if len(args) == 1:
+                    self._monitor(args[0])
+                else:
+                    self._log(*args)
+            except (KeyError, TypeError, ValueError, IndexError):
+                return        # malformed: dropped (the monitor is best effort)
+
+    def _monitor(self, rec: dict) -> None:
+        kind = rec.get("kind")
+        if kind == "info":
+            self._obstacles(rec.get("obstacles"))
+        elif kind == "truth":
+            tn = t_ns(rec["t"])
+            for vid, x in zip(rec["ids"], rec["x"]):
+                self._call("truth", tn, int(vid), [_num(v) for v in x])
+        elif kind == "vehicle":
+            self._call("estimate", *self._estimate_from_monitor(rec))
+        elif kind == "death":
+            self._call("event", t_ns(rec.get("t") or 0.0), "error", "world",
+                       f"vehicle {rec.get('vehicle')} died: {rec.get('reason')}")
+        elif kind == "status" and rec.get("event") == "end":
+            self._end(t_ns(rec.get("t") or 0.0), f"run end: {rec.get('status')} ({rec.get('reason')})")
+
+    @staticmethod
+    def _estimate_from_monitor(rec: dict):
+        pxy = rec.get("P_xy")
+        cross = pxy[1] if isinstance(pxy, (list, tuple)) and len(pxy) == 4 else pxy
+        rows = []
+        for p in rec.get("peers") or []:
+            cov = p.get("cov")
+            if cov is None:
+                var = _num(p.get("var"))
+                cov = (var / 2.0, 0.0, var / 2.0)
+            rows.append([int(p["id"]), _num(p["pos"][0]), _num(p["pos"][1]), _num(cov[0]), _num(cov[1]),
+                         _num(cov[2]), _num(p.get("age"))])
+        return (t_ns(rec["t"]), int(rec["vehicle"]), [_num(v) for v in rec.get("xhat") or [None] * 12],
+                [_num(v) for v in rec.get("P_diag") or [None] * 12], _num(cross), rows)
+
+    def _log(self, source, rec: dict) -> None:
+        kind = rec.get("kind")
+        if source == "world":
+            if kind == "world_start":
+                self._obstacles(rec.get("obstacles"))
+            elif kind == "death":
+                self._call("event", t_ns(rec.get("t") or 0.0), "error", "world",
+                           f"vehicle {rec.get('vehicle')} died: {rec.get('reason')}")
+            elif kind == "world_end":
+                self._end(t_ns(rec.get("t_end") or 0.0), f"world end: {rec.get('stop_reason')}")
+            return
+        if kind != "step":
+            return
+        from world.analysis.view.data import peer_rows
+        vid, tn = int(source), t_ns(rec["t"])
+        self._call("truth", tn, vid, [_num(v) for v in rec["x"]])
+        self._call("estimate", tn, vid, [_num(v) for v in rec.get("xhat") or [None] * 12],
+                   [_num(v) for v in rec.get("Pdiag") or [None] * 12], _num(rec.get("Pxy")), peer_rows(rec))
+
+    def _end(self, tn: int, message: str) -> None:
+        if not self.ended:
+            self.ended = True
+            self._call("event", tn, "info", "world", message)
+
+    def close(self) -> None:
+        self._call("close")
+
+
+def _monitor_when_ready(scenario, run_dir: Path, feed: LiveRecords, stop: threading.Event, out: list) -> None:
+    from world.analysis.view.live import MonitorSource
+    while not stop.is_set():
+        try:
+            rec = json.loads((Path(run_dir) / "run.json").read_text())
+        except (OSError, ValueError):
+            rec = {}
+        if rec.get("endpoint") and rec.get("run_id"):
+            try:
+                out.append(MonitorSource(scenario.zenoh, rec["endpoint"], rec["run_id"], feed))  # type: ignore[arg-type]
+            except Exception as exc:      # the run goes on without its viewers
+                out.append(exc)
+            return
+        stop.wait(0.1)
+
+
+def live_run(scenario, run_dir: Path, runner, sinks: list, *, source: str = "monitor") -> tuple[dict, LiveRecords]:
+    """Run the fleet with ``runner(scenario, run_dir) -> record`` while feeding ``sinks``;
+    ``source`` "monitor" (a process fleet) or "logs" (any runner)."""
+    from world.analysis.view.live import LogTail, MonitorSource
+    if source not in ("logs", "monitor"):
+        raise ValueError(f"live source must be 'logs' or 'monitor', got {source!r}")
+    feed = LiveRecords(sinks)
+    if scenario.obstacles:
+        feed._obstacles([ob.to_dict() for ob in scenario.obstacles])
+    stop = threading.Event()
+    monitor: list = []
+    tail = None
+    if source == "logs":
+        tail = LogTail(run_dir, feed).start()   # type: ignore[arg-type]
+    else:
+        threading.Thread(target=_monitor_when_ready, args=(scenario, run_dir, feed, stop, monitor),
+                         name="interop-monitor-connect", daemon=True).start()
+    record: dict = {}
+    try:
+        record = runner(scenario, run_dir)
+    finally:
+        stop.set()
+        if tail is not None:
+            tail.stop()
+        for m in monitor:
+            if isinstance(m, MonitorSource):
+                m.stop()
+        feed._end(0, f"run end: {record.get('status') if record else 'interrupted'}")
+        feed.close()
+    return record, feed
+
+
+def replay(records, sinks: list, *, speed: float = 0.0, stop: threading.Event | None = None) -> None:
+    """Feed a recorded run (:func:`world.interop.records.read_run`) to ``sinks`` in time order;
+    ``speed`` simulated s per wall s (0: as fast as possible)."""
+    import time
+    feed = LiveRecords(sinks)
+    feed._call("obstacles", records.obstacles)
+    items: list[tuple[int, int, int]] = []
+    for vid, tr in records.vehicles.items():
+        items += [(int(tn), vid, i) for i, tn in enumerate(tr.t_ns)]
+    items.sort()
+    events = sorted(records.events, key=lambda e: e.t_ns)
+    t0 = time.monotonic()
+    ei = 0
+    for tn, vid, i in items:
+        if stop is not None and stop.is_set():
+            break
+        if speed > 0:
+            wait = tn / 1e9 / speed - (time.monotonic() - t0)
+            if wait > 0:
+                time.sleep(wait)
+        while ei < len(events) and events[ei].t_ns <= tn:
+            e = events[ei]
+            feed._call("event", e.t_ns, e.level, e.name, e.message)
+            ei += 1
+        tr = records.vehicles[vid]
+        feed._call("truth", tn, vid, [float(v) for v in tr.x[i]])
+        feed._call("estimate", tn, vid, [float(v) for v in tr.xhat[i]], [float(v) for v in tr.Pdiag[i]],
+                   float(tr.Pxy[i]), tr.peers[i])
+    for e in events[ei:]:
+        feed._call("event", e.t_ns, e.level, e.name, e.message)
