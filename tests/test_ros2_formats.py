@@ -98,3 +98,13 @@ def test_cdr_payload_has_the_encapsulation_header_and_round_trips():
     cov = back.pose.covariance.reshape(6, 6)
     assert cov[0, 0] == pytest.approx(0.7) and cov[1, 1] == pytest.approx(0.8) and cov[5, 5] == pytest.approx(1.2)
     assert cov[0, 1] == cov[1, 0] == 0.05
+
+
+def test_quaternion_and_time_conventions():
+    import math
+
+    from world.interop.records import quat_from_euler, t_ns
+    assert quat_from_euler(0.0, 0.0, 0.0) == (0.0, 0.0, 0.0, 1.0)
+    q = quat_from_euler(0.0, 0.0, math.pi / 2)
+    assert q == pytest.approx((0.0, 0.0, math.sqrt(0.5), math.sqrt(0.5)))
+    assert t_ns(12.5) == 12_500_000_000 and t_ns(0.1) == 100_000_000

@@ -14,6 +14,27 @@ class RunLogs:
     world: ProcessLog | None
     vehicles: dict[int, ProcessLog] = field(default_factory=dict)
 
+    # -- tables (the interop extra: pyarrow; layout in world/interop/parquet_export.py) ----------
+    def kinds(self) -> list[str]:
+        """Every log kind in this run (``step``, ``truth``, ``rx``, ...)."""
+        from world.interop.parquet_export import kinds
+        return kinds(self)
+
+    def to_arrow(self, kind: str):
+        """One log kind as a ``pyarrow.Table``: ``t_ns``, ``vehicle_id``, ``source``, ``seq``, the
+        fields flattened (``x_0 ... x_11``)."""
+        from world.interop.parquet_export import table
+        return table(self, kind)
+
+    def to_pandas(self, kind: str):
+        """:meth:`to_arrow` as a ``pandas.DataFrame`` (needs pandas, in the interop extra)."""
+        return self.to_arrow(kind).to_pandas()
+
+    def to_polars(self, kind: str):
+        """:meth:`to_arrow` as a ``polars.DataFrame`` (needs polars, optional: ``pip install polars``)."""
+        import polars
+        return polars.from_arrow(self.to_arrow(kind))
+
 
 def load_run(run_dir: Path) -> RunLogs:
     """Load every process log of a run folder."""

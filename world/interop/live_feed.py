@@ -111,7 +111,7 @@ class LiveRecords:
             return
         if kind != "step":
             return
-        from world.analysis.view.data import peer_rows
+        from world.interop.records import peer_rows
         vid, tn = int(source), t_ns(rec["t"])
         self._call("truth", tn, vid, [_num(v) for v in rec["x"]])
         self._call("estimate", tn, vid, [_num(v) for v in rec.get("xhat") or [None] * 12],

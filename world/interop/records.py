@@ -98,12 +98,28 @@ class RunRecords:
     missing: list[str] = field(default_factory=list)
 
 
-def _peer_rows(rec: dict) -> list[list]:
-    from world.analysis.view.data import peer_rows
-    try:
-        return peer_rows(rec)
-    except (TypeError, ValueError, IndexError):
-        return []
+def peer_rows(rec: dict) -> list[list]:
+    """A step record's beliefs ``[[peer, x, y, Cxx, Cxy, Cyy, age], ...]``: the viewer's row layout
+    (:func:`world.analysis.view.data.peer_rows`) with the values exactly as logged (not rounded).
+    A log without ``peer_cov`` gets a circle of the trace ``peer_var``."""
+    ids = rec.get("peers") or []
+    pos = rec.get("peer_pos") or []
+    cov = rec.get("peer_cov")
+    var = rec.get("peer_var") or []
+    age = rec.get("peer_age") or []
+    out = []
+    for i, pid in enumerate(ids):
+        try:
+            if cov is not None and i < len(cov):
+                cxx, cxy, cyy = (float(v) for v in cov[i])
+            else:
+                cxx = cyy = float(var[i]) / 2.0 if i < len(var) else math.nan
+                cxy = 0.0
+            out.append([int(pid), float(pos[i][0]), float(pos[i][1]), cxx, cxy, cyy,
+                        float(age[i]) if i < len(age) and age[i] is not None else math.nan])
+        except (TypeError, ValueError, IndexError):
+            continue
+    return out
 
 
 def _tracks(a) -> dict[int, VehicleTrack]:
@@ -113,7 +129,7 @@ def _tracks(a) -> dict[int, VehicleTrack]:
         pxy = np.asarray([r.get("Pxy") if r.get("Pxy") is not None else np.nan for r in rows], float)
         out[vid] = VehicleTrack(vid=vid, t_ns=np.asarray([t_ns(t) for t in s.t], np.int64),
                                 seq=np.arange(len(rows), dtype=np.int64), x=s.x, xhat=s.xhat, Pdiag=s.Pdiag,
-                                Pxy=pxy, peers=[_peer_rows(r) for r in rows])
+                                Pxy=pxy, peers=[peer_rows(r) for r in rows])
     return out
 
 
