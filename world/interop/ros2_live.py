@@ -47,13 +47,13 @@ def client_config(endpoint: str, timeout_ms: int = 3000) -> zenoh.Config:
 
 class Ros2LiveSink:
     def __init__(self, ids: list[int], *, domain: int = 0, router: str = DEFAULT_ROUTER,
-                 clock=time.time_ns) -> None:
+                 clock=time.time_ns, timeout_ms: int = 3000) -> None:
         if int(domain) < 0 or int(domain) > 232:
             raise ValueError(f"ROS domain id must be 0..232, got {domain}")
         self.domain = int(domain)
         self.clock = clock
         try:
-            self.session = zenoh.open(client_config(router))
+            self.session = zenoh.open(client_config(router, timeout_ms))
         except Exception as exc:
             raise Ros2LiveError(f"cannot reach the ROS 2 zenoh router at {router}: {exc}") from None
         self.session_id = str(self.session.info.zid())
