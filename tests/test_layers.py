@@ -1,4 +1,5 @@
-"""The package layers: config <- comms <- vehicle <- world; every import points left (or stays put).
+"""The package layers: config <- comms <- vehicle <- world <- auvfleet (the Python API); every import
+points left (or stays put).
 
 Walks every module of the four packages with ``ast`` (module-level and function-local imports alike)
 and fails on any import of a package to the right of the importer. ``config/scenario.py`` is the one
@@ -15,7 +16,7 @@ import pytest
 pytestmark = pytest.mark.unit
 
 ROOT = Path(__file__).resolve().parent.parent
-LAYERS = {"config": 0, "comms": 1, "vehicle": 2, "world": 3}
+LAYERS = {"config": 0, "comms": 1, "vehicle": 2, "world": 3, "auvfleet": 4}
 COMPOSITION_ROOTS = {"config/scenario.py"}
 ZENOH_ALLOWED = {"comms/session.py", "comms/zenoh_config.py", "comms/shell.py", "vehicle/node.py",
                  "world/node.py", "world/interop/ros2_live.py"}
