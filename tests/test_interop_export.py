@@ -267,3 +267,38 @@ def test_existing_outputs_are_refused_unless_force(run, tmp_path, capsys):
     assert out.read_bytes()[:8] == b"\x89MCAP0\r\n"
     assert main(["export", str(tmp_path), "--mcap", str(tmp_path / "y.mcap")]) == 2      # not a run folder
     assert main(["export", str(run)]) == 2                                               # nothing asked
+
+
+@pytest.mark.filterwarnings("ignore:connect\\(\\) must be used:DeprecationWarning")
+def test_view_foxglove_replays_a_recorded_run_over_websocket(run):
+    """``auvfleet view RUN_DIR --foxglove``'s pieces: the recorded run replayed to the SDK's server; a
+    Foxglove-protocol client gets every sample's true transform."""
+    pytest.importorskip("websockets", reason="the interop extra (websockets) is not installed")
+    from test_interop_live_system import FoxgloveClient
+
+    from world.interop.foxglove_live import FoxgloveLiveSink
+    from world.interop.live_feed import replay
+    rr = read_run(run)
+    sink = FoxgloveLiveSink(rr.ids, port=0)
+    client = FoxgloveClient(sink.url, "/tf")
+    try:
+        import time
+        deadline = time.monotonic() + 20
+        while not sink.scene.tf.has_sinks():           # the client's subscription reached the server
+            assert time.monotonic() < deadline
+            client.done.wait(0.05)
+        replay(rr, [sink], speed=0.0)
+        n = sum(len(tr.t_ns) for tr in rr.vehicles.values())
+        deadline = time.monotonic() + 20
+        while sum(1 for _, m in client.messages if m.parent_frame_id == "world_ned"
+                  and not m.child_frame_id.endswith("_est")) < n:
+            assert time.monotonic() < deadline, f"{len(client.messages)} messages"
+            client.done.wait(0.05)
+    finally:
+        client.close()
+        sink.close()
+    steps = step_records(run)
+    for lt, tf in client.messages:
+        if tf.parent_frame_id == "world_ned" and not tf.child_frame_id.endswith("_est"):
+            x = steps[int(tf.child_frame_id.split("_")[1])][round(lt / 1e9, 6)]["x"]
+            assert (tf.translation.x, tf.translation.y) == (x[X], x[Y])
