@@ -79,6 +79,11 @@ def decode_all(path: Path):
 
 
 def test_mcap_every_message_decodes_with_its_schema_and_matches_the_logs(run, exported):
+    from mcap.reader import make_reader
+    with open(exported / "run.mcap", "rb") as fh:
+        meta = {m.name: m.metadata for m in make_reader(fh).iter_metadata()}
+    assert "simulated ns since the run's start" in meta["auvfleet"]["time"]
+    assert meta["auvfleet"]["vehicles"] == "0,1,2,3" and meta["auvfleet"]["missing"] == ""
     total, msgs = decode_all(exported / "run.mcap")
     assert total == len(msgs) > 0
     by_topic: dict[str, list] = {}
@@ -141,7 +146,8 @@ def test_mcap_every_message_decodes_with_its_schema_and_matches_the_logs(run, ex
     rr = read_run(run)
     assert [m for _, _, m in by_topic["/metrics"]] == [
         {"t": s["t_ns"] / 1e9, "formation_error": s["formation_error"], "aoi_s": s["aoi_s"],
-         "delivered_ratio": s["delivered_ratio"]} for s in rr.scalars]
+         "delivered_ratio": s["delivered_ratio"], "frames_in_flight": s["frames_in_flight"]} for s in rr.scalars]
+    assert max(s["frames_in_flight"] for s in rr.scalars) > 0
     assert len(by_topic["/log"]) == len(rr.events) >= 2
 
 

@@ -20,7 +20,8 @@ topic                       schema                 content
 ``/auv_<id>/path/estimate`` foxglove.PosesInFrame  the estimated path so far
 ``/log``                    foxglove.Log           deaths and run events
 ``/metrics``                JSON                   formation_error (units of f), aoi_s (mean age of
-                                                   information), delivered_ratio (channel use)
+                                                   information), delivered_ratio and frames_in_flight
+                                                   (channel use), on a 1 s grid
 ==========================  =====================  ==============================================
 
 Positions are the logs' (north, east, down) metres in ``world_ned``; the static ``map`` ->
@@ -42,6 +43,7 @@ METRICS_SCHEMA = {
         "aoi_s": {"type": ["number", "null"], "description": "mean age of information of the peer beliefs, s"},
         "delivered_ratio": {"type": ["number", "null"],
                             "description": "delivered / heard acoustic frames over the last window"},
+        "frames_in_flight": {"type": ["integer", "null"], "description": "acoustic frames in the water now"},
     },
 }
 PALETTE = [(0.12, 0.47, 0.71), (1.0, 0.5, 0.05), (0.17, 0.63, 0.17), (0.84, 0.15, 0.16), (0.58, 0.4, 0.74),
@@ -209,5 +211,5 @@ class FoxgloveScene:
         self.log.log(Log(timestamp=_ts(t_ns), level=lvl, message=message, name=name), log_time=t_ns)
 
     def log_scalars(self, t_ns: int, values: dict) -> None:
-        self.metrics.log({"t": t_ns / 1e9, **{k: values.get(k) for k in ("formation_error", "aoi_s",
-                                                                          "delivered_ratio")}}, log_time=t_ns)
+        keys = ("formation_error", "aoi_s", "delivered_ratio", "frames_in_flight")
+        self.metrics.log({"t": t_ns / 1e9, **{k: values.get(k) for k in keys}}, log_time=t_ns)

@@ -16,7 +16,6 @@ A sink that raises is dropped (counted in ``LiveRecords.errors``); the fleet goe
 """
 from __future__ import annotations
 
-import json
 import math
 import threading
 from pathlib import Path
@@ -126,26 +125,10 @@ class LiveRecords:
         self._call("close")
 
 
-def _monitor_when_ready(scenario, run_dir: Path, feed: LiveRecords, stop: threading.Event, out: list) -> None:
-    from world.analysis.view.live import MonitorSource
-    while not stop.is_set():
-        try:
-            rec = json.loads((Path(run_dir) / "run.json").read_text())
-        except (OSError, ValueError):
-            rec = {}
-        if rec.get("endpoint") and rec.get("run_id"):
-            try:
-                out.append(MonitorSource(scenario.zenoh, rec["endpoint"], rec["run_id"], feed))  # type: ignore[arg-type]
-            except Exception as exc:      # the run goes on without its viewers
-                out.append(exc)
-            return
-        stop.wait(0.1)
-
-
 def live_run(scenario, run_dir: Path, runner, sinks: list, *, source: str = "monitor") -> tuple[dict, LiveRecords]:
     """Run the fleet with ``runner(scenario, run_dir) -> record`` while feeding ``sinks``;
     ``source`` "monitor" (a process fleet) or "logs" (any runner)."""
-    from world.analysis.view.live import LogTail, MonitorSource
+    from world.analysis.view.live import LogTail, MonitorSource, _monitor_when_ready
     if source not in ("logs", "monitor"):
         raise ValueError(f"live source must be 'logs' or 'monitor', got {source!r}")
     feed = LiveRecords(sinks)

@@ -45,6 +45,12 @@ def write_mcap(records: RunRecords, path: Path, *, force: bool = False, dt: floa
         counts[topic] = counts.get(topic, 0) + n
 
     try:
+        writer.write_metadata("auvfleet", {
+            "run_dir": str(records.run_dir), "scenario": str(records.name), "seed": str(records.seed),
+            "vehicles": ",".join(str(v) for v in records.ids),
+            "time": "log and header times are simulated ns since the run's start (1970-01-01T00:00:00Z = t 0)",
+            "frames": "positions in world_ned (x north, y east, z down, m); map (ENU) -> world_ned on /tf",
+            "missing": "; ".join(records.missing)})
         scene = FoxgloveScene(ctx, records.ids)
         jobs: list[tuple[int, int, str | None, object, tuple]] = []    # (t_ns, order, topic, fn, args)
         jobs.append((0, 0, "/tf", scene.log_static, (0,)))

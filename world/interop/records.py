@@ -92,7 +92,8 @@ class RunRecords:
     vehicles: dict[int, VehicleTrack]
     frames: list[list]                       # the viewer's frame rows (world.analysis.view.data)
     events: list[Event]
-    scalars: list[dict]                      # per grid time: t_ns, formation_error, aoi_s, delivered_ratio
+    scalars: list[dict]                      # per grid time: t_ns, formation_error, aoi_s, delivered_ratio,
+    #                                         frames_in_flight
     metrics: dict
     logs: object                             # the RunLogs (world.analysis.rundata), for the tables
     missing: list[str] = field(default_factory=list)
@@ -193,13 +194,17 @@ def _scalars(a, frames: list[list], grid: np.ndarray, window_s: float) -> list[d
             if k < len(grid) and abs(grid[k] - float(r["t"])) < 1e-6:
                 ages.setdefault(k, []).extend(float(v) for v in (r.get("peer_age") or [])
                                               if v is not None and math.isfinite(float(v)))
+    # channel use: acoustic frames in the water at each grid time (send <= t < end, as the viewer draws them)
+    ts = np.sort(np.asarray([f[0] for f in frames if f[0] is not None and f[1] is not None], float))
+    te = np.sort(np.asarray([f[1] for f in frames if f[0] is not None and f[1] is not None], float))
+    in_flight = (np.searchsorted(ts, grid + 1e-9, side="right") - np.searchsorted(te, grid + 1e-9, side="right"))
     out = []
     for k, tg in enumerate(grid):
         j = int(np.searchsorted(ft, tg + 1e-6, side="right")) - 1
         fe = float(fm[j]) if 0 <= j < len(fm) and math.isfinite(fm[j]) else None
         ag = ages.get(k)
         out.append({"t_ns": t_ns(tg), "formation_error": fe, "aoi_s": (sum(ag) / len(ag)) if ag else None,
-                    "delivered_ratio": delivered[k]})
+                    "delivered_ratio": delivered[k], "frames_in_flight": int(in_flight[k])})
     return out
 
 
