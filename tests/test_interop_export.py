@@ -280,7 +280,7 @@ def test_view_foxglove_replays_a_recorded_run_over_websocket(run):
     """``auvfleet view RUN_DIR --foxglove``'s pieces: the recorded run replayed to the SDK's server; a
     Foxglove-protocol client gets every sample's true transform."""
     pytest.importorskip("websockets", reason="the interop extra (websockets) is not installed")
-    from test_interop_live_system import FoxgloveClient
+    from foxglove_util import FoxgloveClient
 
     from world.interop.foxglove_live import FoxgloveLiveSink
     from world.interop.live_feed import replay

@@ -23,6 +23,7 @@ import time
 
 import zenoh
 
+from vehicle.state import Z
 from world.interop import ros2_formats as rf
 from world.interop import ros_messages as rm
 
@@ -106,7 +107,7 @@ class Ros2LiveSink:
         if f"/auv_{vid}/odom/estimate" not in self.pubs or not all(math.isfinite(v) for v in xhat):
             return
         self.put(f"/auv_{vid}/odom/estimate", rm.odometry(tn, vid, xhat, pdiag=pdiag, pxy=pxy, child_suffix="_est"))
-        self.put(f"/auv_{vid}/peers", rm.peer_poses(tn, rows, z=xhat[8]))
+        self.put(f"/auv_{vid}/peers", rm.peer_poses(tn, rows, z=xhat[Z]))
 
     def obstacles(self, polys) -> None:
         self.polys = list(polys)
