@@ -32,7 +32,8 @@ def test_foxglove_and_ros2_live_views_of_a_process_fleet(tmp_path):
     run_dir = tmp_path / "fx"
     router = TestRouter()
     ros = Recorder(router.endpoint, key="0/*/odom/*/*")
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(Path(__file__).parents[1]), os.environ.get("PYTHONPATH", "")]))
+    root = str(Path(__file__).parents[1])
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([root, os.environ.get("PYTHONPATH", "")]))
     proc = subprocess.Popen([sys.executable, "-m", "world.runtime.cli", "run", str(scen), "--foxglove", "--port", "0",
                              "--ros2", "--ros2-router", router.endpoint, "--out", str(run_dir), "--quiet",
                              "--no-report"], stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True, env=env)

@@ -136,7 +136,8 @@ def test_real_ros2_lists_and_echoes_the_topics(graph):
             time.sleep(0.1)      # a publishing rate for the external tool, not a wait for an event
         out = echo.stdout.read()   # type: ignore[union-attr]
         assert "x: 12.0" in out and "auv_0" in out, out
-        listed = subprocess.run(["ros2", "topic", "list", "--no-daemon"], capture_output=True, text=True, env=env, timeout=60)
+        listed = subprocess.run(["ros2", "topic", "list", "--no-daemon"], capture_output=True, text=True, env=env,
+                                timeout=60)
         assert "/auv_0/odom" in listed.stdout.split()
     finally:
         if echo.poll() is None:
