@@ -1,7 +1,7 @@
 """The package layers: config <- comms <- vehicle <- world <- auvfleet (the Python API); every import
 points left (or stays put).
 
-Walks every module of the four packages with ``ast`` (module-level and function-local imports alike)
+Walks every module of the five packages with ``ast`` (module-level and function-local imports alike)
 and fails on any import of a package to the right of the importer. ``config/scenario.py`` is the one
 composition root: it may name every package's parameter classes. Only the process shells and the
 zenoh plumbing may import zenoh.

@@ -49,13 +49,13 @@ def cmd_run(args) -> int:
         from world.runtime.launcher import launch
         return launch(sc, rd, quiet=args.quiet)
 
+    if args.live and args.live_source == "monitor" and args.inprocess:
+        print("error: --live-source monitor needs a zenoh fleet (not --inprocess)", file=sys.stderr)
+        return 2
     from world.interop.cli import wrap_runner      # --foxglove / --ros2 (the interop extra)
     runner, err = wrap_runner(args, scenario, runner)
     if err:
         print(err, file=sys.stderr)
-        return 2
-    if args.live and args.live_source == "monitor" and args.inprocess:
-        print("error: --live-source monitor needs a zenoh fleet (not --inprocess)", file=sys.stderr)
         return 2
     if args.live:
         from world.analysis.view.live import LiveViewError, live_run
