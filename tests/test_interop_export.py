@@ -308,3 +308,22 @@ def test_view_foxglove_replays_a_recorded_run_over_websocket(run):
         if tf.parent_frame_id == "world_ned" and not tf.child_frame_id.endswith("_est"):
             x = steps[int(tf.child_frame_id.split("_")[1])][round(lt / 1e9, 6)]["x"]
             assert (tf.translation.x, tf.translation.y) == (x[X], x[Y])
+
+
+def test_cli_wiring_of_the_live_views(run, tmp_path, capsys):
+    from ros2_util import free_port
+
+    from world.runtime.cli import main
+    assert main(["view", str(run), "--foxglove", "--port", "0", "--replay-speed", "0", "--hold", "0"]) == 0
+    err = capsys.readouterr().err
+    assert re_search(r"Foxglove live view at ws://127\.0\.0\.1:\d+", err) and "replay done" in err
+    port = free_port()
+    code = main(["run", "sim1", "--inprocess", "--ros2", "--ros2-router", f"tcp/127.0.0.1:{port}",
+                 "--out", str(tmp_path / "r"), "--quiet"])
+    assert code == 2 and f"cannot reach the ROS 2 zenoh router at tcp/127.0.0.1:{port}" in capsys.readouterr().err
+    assert not (tmp_path / "r").exists()                 # refused before anything ran
+
+
+def re_search(pattern: str, text: str):
+    import re
+    return re.search(pattern, text)
