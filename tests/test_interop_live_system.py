@@ -53,7 +53,7 @@ def test_foxglove_and_ros2_live_views_of_a_process_fleet(tmp_path):
     client = None
     try:
         assert got.wait(60.0) and url, "".join(lines)
-        client = FoxgloveClient(url[0], "/tf")
+        client = FoxgloveClient(url[0], "/tf", "/metrics")
         assert proc.wait(timeout=300) == 0, "".join(lines)
     finally:
         if client is not None:
@@ -80,6 +80,16 @@ def test_foxglove_and_ros2_live_views_of_a_process_fleet(tmp_path):
     print(f"{ticks} ticks; Foxglove /tf true transforms received per vehicle: {per_vehicle}")
     assert set(per_vehicle) == {"auv_0", "auv_1", "auv_2", "auv_3"}, "".join(lines)
     assert min(per_vehicle.values()) >= 0.5 * ticks                 # best effort: most ticks arrive
+    # the per-tick scalars: the fleet-mean formation error of the report's metrics at that tick
+    from world.analysis.metrics import analyze
+    fs = analyze(run_dir).metrics["formation"]["series"]
+    mean = {round(t * 1e9): v for t, v in zip(fs["t"], fs["mean"])}
+    scalars = [(lt, m) for topic, lt, m in client.other if topic == "/metrics"]
+    assert len(scalars) >= 0.5 * ticks
+    for lt, m in scalars:
+        assert m["formation_error"] == pytest.approx(mean[lt], rel=1e-9, abs=1e-12)
+    assert any(m["aoi_s"] is not None for _, m in scalars)
+    print(f"Foxglove /metrics received: {len(scalars)} of {ticks}")
     # the ROS 2 view: odometry samples on rmw_zenoh's keys with the world's truth
     from world.interop import ros2_formats as rf
     from world.interop.ros_messages import ODOM, typestore

@@ -1,7 +1,9 @@
 """The live Foxglove view: foxglove-sdk's WebSocket server (``foxglove.start_server``) on a
 loopback port, fed by :mod:`world.interop.live_feed` with the topics of
 :mod:`world.interop.foxglove_scene` (open "Foxglove WebSocket" ``ws://127.0.0.1:PORT`` in the
-Foxglove app). The server runs on the SDK's own threads and drops the oldest message for a
+Foxglove app): ``/tf``, ``/vehicles``, ``/beliefs``, ``/obstacles``, ``/log`` and ``/metrics``
+(formation error and age of information per world tick; the recorded files also have the paths,
+the frames in flight and the delivered ratio). The server runs on the SDK's own threads and drops the oldest message for a
 slow client, so neither a client nor its absence slows the fleet.
 """
 from __future__ import annotations
@@ -58,6 +60,9 @@ class FoxgloveLiveSink:
             pos, q = _pose(xhat)
             self.scene.log_transform(tn, vid, pos, q, estimate=True)
         self.scene.log_beliefs(tn, vid, rows, z=self.depth.get(vid, 0.0))
+
+    def scalars(self, tn: int, values: dict) -> None:
+        self.scene.log_scalars(tn, values)
 
     def obstacles(self, polys) -> None:
         self.polys = list(polys)

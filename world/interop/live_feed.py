@@ -10,9 +10,13 @@ record stream into calls on *sinks*::
     sink.estimate(t_ns, vid, xhat12, pdiag12, pxy, peer_rows)        the estimate and the peer beliefs
     sink.obstacles(polys)                                            outline polygons (once)
     sink.event(t_ns, level, name, message)                           deaths, the end
+    sink.scalars(t_ns, {"formation_error", "aoi_s"})                 per world tick (when ``f`` is given)
     sink.close()
 
-A sink that raises is dropped (counted in ``LiveRecords.errors``); the fleet goes on.
+A sink may leave out a method it has no use for. A sink that raises is dropped (counted in
+``LiveRecords.errors``); the fleet goes on. ``formation_error`` is the fleet mean of
+:func:`world.analysis.metrics.formation_errors` on the world's truth of the tick, ``aoi_s`` the mean
+age of every vehicle's latest peer beliefs.
 """
 from __future__ import annotations
 
@@ -30,8 +34,11 @@ def _num(v) -> float:
 class LiveRecords:
     """Monitor records (``record(rec)``) or log records (``record(source, rec)``) in, sink calls out."""
 
-    def __init__(self, sinks: list) -> None:
+    def __init__(self, sinks: list, *, f: float | None = None) -> None:
         self.sinks = list(sinks)
+        self.f = f
+        self.ages: dict[int, list[float]] = {}
+        self.last_tn = 0
         self.errors: list[str] = []
         self.obstacles_sent = False
         self.ended = False
@@ -43,8 +50,11 @@ class LiveRecords:
 
     def _call(self, name: str, *args) -> None:
         for s in list(self.sinks):
+            fn = getattr(s, name, None)
+            if fn is None:
+                continue
             try:
-                getattr(s, name)(*args)
+                fn(*args)
             except Exception as exc:      # a broken viewer never stops the run
                 self.errors.append(f"{type(s).__name__}.{name}: {exc}")
                 self.sinks.remove(s)
@@ -72,10 +82,14 @@ class LiveRecords:
             self._obstacles(rec.get("obstacles"))
         elif kind == "truth":
             tn = t_ns(rec["t"])
+            self.last_tn = max(self.last_tn, tn)
             for vid, x in zip(rec["ids"], rec["x"]):
                 self._call("truth", tn, int(vid), [_num(v) for v in x])
+            self._scalars(tn, rec)
         elif kind == "vehicle":
-            self._call("estimate", *self._estimate_from_monitor(rec))
+            est = self._estimate_from_monitor(rec)
+            self._ages(est[1], est[5])
+            self._call("estimate", *est)
         elif kind == "death":
             self._call("event", t_ns(rec.get("t") or 0.0), "error", "world",
                        f"vehicle {rec.get('vehicle')} died: {rec.get('reason')}")
@@ -102,6 +116,8 @@ class LiveRecords:
         if source == "world":
             if kind == "world_start":
                 self._obstacles(rec.get("obstacles"))
+            elif kind == "truth":
+                self._scalars(t_ns(rec["t"]), rec)
             elif kind == "death":
                 self._call("event", t_ns(rec.get("t") or 0.0), "error", "world",
                            f"vehicle {rec.get('vehicle')} died: {rec.get('reason')}")
@@ -112,9 +128,29 @@ class LiveRecords:
             return
         from world.interop.records import peer_rows
         vid, tn = int(source), t_ns(rec["t"])
+        self.last_tn = max(self.last_tn, tn)
+        rows = peer_rows(rec)
+        self._ages(vid, rows)
         self._call("truth", tn, vid, [_num(v) for v in rec["x"]])
         self._call("estimate", tn, vid, [_num(v) for v in rec.get("xhat") or [None] * 12],
-                   [_num(v) for v in rec.get("Pdiag") or [None] * 12], _num(rec.get("Pxy")), peer_rows(rec))
+                   [_num(v) for v in rec.get("Pdiag") or [None] * 12], _num(rec.get("Pxy")), rows)
+
+    def _ages(self, vid: int, rows: list) -> None:
+        self.ages[vid] = [float(r[6]) for r in rows if r[6] is not None and math.isfinite(float(r[6]))]
+
+    def _scalars(self, tn: int, rec: dict) -> None:
+        """The per-tick scalars from a world truth record (monitor or log: same fields)."""
+        if not self.f:
+            return
+        import numpy as np
+
+        from world.analysis.metrics import formation_errors
+        xy = np.asarray([[_num(x[6]), _num(x[7])] for x in rec["x"]], float).reshape(1, -1, 2)
+        fe = formation_errors(xy, self.f)[0] if xy.shape[1] else np.zeros(0)
+        ok = fe[np.isfinite(fe)]
+        ages = [a for v in self.ages.values() for a in v]
+        self._call("scalars", tn, {"formation_error": float(ok.mean()) if len(ok) else None,
+                                   "aoi_s": (sum(ages) / len(ages)) if ages else None})
 
     def _end(self, tn: int, message: str) -> None:
         if not self.ended:
@@ -131,7 +167,7 @@ def live_run(scenario, run_dir: Path, runner, sinks: list, *, source: str = "mon
     from world.analysis.view.live import LogTail, MonitorSource, _monitor_when_ready
     if source not in ("logs", "monitor"):
         raise ValueError(f"live source must be 'logs' or 'monitor', got {source!r}")
-    feed = LiveRecords(sinks)
+    feed = LiveRecords(sinks, f=float(scenario.guidance.f))
     if scenario.obstacles:
         feed._obstacles([ob.to_dict() for ob in scenario.obstacles])
     stop = threading.Event()
@@ -152,7 +188,7 @@ def live_run(scenario, run_dir: Path, runner, sinks: list, *, source: str = "mon
         for m in monitor:
             if isinstance(m, MonitorSource):
                 m.stop()
-        feed._end(0, f"run end: {record.get('status') if record else 'interrupted'}")
+        feed._end(feed.last_tn, f"run end: {record.get('status') if record else 'interrupted'}")
         feed.close()
     return record, feed
 
@@ -167,7 +203,9 @@ def replay(records, sinks: list, *, speed: float = 0.0, stop: threading.Event | 
     for vid, tr in records.vehicles.items():
         items += [(int(tn), vid, i) for i, tn in enumerate(tr.t_ns)]
     items.sort()
-    events = sorted(records.events, key=lambda e: e.t_ns)
+    timed = sorted([(e.t_ns, 0, ("event", e.t_ns, e.level, e.name, e.message)) for e in records.events]
+                   + [(sc["t_ns"], 1, ("scalars", sc["t_ns"], sc)) for sc in records.scalars],
+                   key=lambda item: (item[0], item[1]))
     t0 = time.monotonic()
     ei = 0
     for tn, vid, i in items:
@@ -177,13 +215,12 @@ def replay(records, sinks: list, *, speed: float = 0.0, stop: threading.Event | 
             wait = tn / 1e9 / speed - (time.monotonic() - t0)
             if wait > 0:
                 time.sleep(wait)
-        while ei < len(events) and events[ei].t_ns <= tn:
-            e = events[ei]
-            feed._call("event", e.t_ns, e.level, e.name, e.message)
+        while ei < len(timed) and timed[ei][0] <= tn:
+            feed._call(*timed[ei][2])
             ei += 1
         tr = records.vehicles[vid]
         feed._call("truth", tn, vid, [float(v) for v in tr.x[i]])
         feed._call("estimate", tn, vid, [float(v) for v in tr.xhat[i]], [float(v) for v in tr.Pdiag[i]],
                    float(tr.Pxy[i]), tr.peers[i])
-    for e in events[ei:]:
-        feed._call("event", e.t_ns, e.level, e.name, e.message)
+    for _, _, call in timed[ei:]:
+        feed._call(*call)
