@@ -11,10 +11,11 @@ import pytest
 
 import auvfleet
 
-pytestmark = [pytest.mark.integration, pytest.mark.slow]
+pytestmark = pytest.mark.slow
 ROOT = Path(__file__).resolve().parents[1]
 
 
+@pytest.mark.integration
 def test_run_gives_metrics_vehicles_tables_and_a_view(tmp_path):
     pytest.importorskip("pandas", reason="the interop extra (pandas, pyarrow) is not installed")
     sc = auvfleet.load_scenario("sim1", overrides={"world": {"t_max_s": 6.0}})
@@ -39,6 +40,7 @@ def test_run_gives_metrics_vehicles_tables_and_a_view(tmp_path):
         auvfleet.load(tmp_path)
 
 
+@pytest.mark.integration
 def test_the_same_seed_gives_the_same_run(tmp_path):
     sc = auvfleet.load_scenario("sim1", overrides={"world": {"t_max_s": 4.0}})
     a = auvfleet.run(sc, seed=2, out=tmp_path / "a")
@@ -48,6 +50,7 @@ def test_the_same_seed_gives_the_same_run(tmp_path):
     assert not all(np.array_equal(va.xhat, vc.xhat) for va, vc in zip(a.vehicles, c.vehicles))
 
 
+@pytest.mark.integration
 def test_sweep(tmp_path):
     exp = tmp_path / "tiny.toml"
     exp.write_text('[experiment]\nname = "tiny"\nscenario = "sim1"\nseeds = [1]\nmode = "inprocess"\n\n'
@@ -59,6 +62,7 @@ def test_sweep(tmp_path):
     assert len(df) == 2 and set(df["status"]) == {"completed"}
 
 
+@pytest.mark.integration
 def test_the_example_script_runs(tmp_path):
     pytest.importorskip("foxglove", reason="the interop extra is not installed")
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]))
@@ -69,3 +73,13 @@ def test_the_example_script_runs(tmp_path):
     assert f"{out}: completed" in p.stdout and "vehicle 3:" in p.stdout
     assert (out / "run.mcap").stat().st_size > 0 and (out / "tables" / "step.parquet").exists()
     assert (out / "view.html").exists()
+
+
+@pytest.mark.system
+def test_a_process_fleet_through_the_api_equals_the_in_process_run(tmp_path):
+    sc = auvfleet.load_scenario("sim1", overrides={"world": {"t_max_s": 5.0}})
+    procs = auvfleet.run(sc, seed=4, inprocess=False, out=tmp_path / "p")
+    inproc = auvfleet.run(sc, seed=4, out=tmp_path / "i")
+    assert procs.status == inproc.status == "completed"
+    assert procs.record.get("mode") != inproc.record.get("mode")
+    assert all(np.array_equal(a.x, b.x) for a, b in zip(procs.vehicles, inproc.vehicles))
