@@ -49,6 +49,7 @@ def test_issue_parked_speed_loop_full_astern_is_bounded():
     assert act[2] == -P.n_max
 
 
+@pytest.mark.slow
 def test_parked_vehicle_idles_instead_of_thrashing():
     """Closed loop from 0.3 m/s with the parking command (brake to rest, then hold u_c = 0).
 

@@ -30,6 +30,10 @@ from vehicle.noise import GaussMarkovBank, MeasurementNoiseParams, ProcessNoise,
 from vehicle.sensors import measure
 from vehicle.state import PSI, U, X, Y, Z
 
+# the closed-loop mission (one 6-9 s run behind every assertion) is slow; tests/test_ukf.py keeps the
+# filter's unit checks in the fast tier
+pytestmark = pytest.mark.slow
+
 SEED = 11
 T = 0.2
 PLANT_DT = 0.1

@@ -50,6 +50,7 @@ def test_poll_fleet_requests_and_answers(short_sim1, tmp_path):
     assert any(reports.values())
 
 
+@pytest.mark.slow
 def test_event_fleet_sends_fewer_reports_than_tdma(short_sim1, tmp_path):
     tdma = _run(short_sim1, tmp_path / "tdma", t_max=60.0, mac="tdma")
     event = _run(short_sim1, tmp_path / "event", t_max=60.0, mac="event", event_threshold_m=3.0)
@@ -62,6 +63,7 @@ def test_event_fleet_sends_fewer_reports_than_tdma(short_sim1, tmp_path):
 
 
 @pytest.mark.system
+@pytest.mark.slow
 def test_poll_and_intent_zenoh_lockstep_equals_inprocess(short_sim1, tmp_path):
     """Poll requests, answers and intent blocks cross real processes over zenoh and give the
     in-process run bit for bit (psk1000: short slots, so 20 s hold several poll rounds)."""

@@ -303,6 +303,7 @@ msgpack_values = st.recursive(
     max_leaves=30)
 
 
+@pytest.mark.slow
 @settings(max_examples=400, deadline=None)
 @given(type_=st.sampled_from(sorted(TYPES) + ["x"]), body=msgpack_values,
        version=st.sampled_from([1, 1, 1, 2, -1]))
@@ -316,6 +317,7 @@ def test_fuzz_structured_bodies(type_, body, version):
         assert decode(encode(msg)) == msg
 
 
+@pytest.mark.slow
 @settings(max_examples=300, deadline=None)
 @given(field=st.sampled_from(sorted(Estimate.SPEC)), value=msgpack_values)
 def test_fuzz_one_estimate_field(field, value):

@@ -64,6 +64,7 @@ def test_a_run_without_obstacles_writes_strict_json(tmp_path):
 
 
 @pytest.mark.integration
+@pytest.mark.slow
 def test_a_vehicle_without_the_secret_refuses_to_start(tmp_path):
     env = {k: v for k, v in os.environ.items() if k != "AUVFLEET_SECRET"}
     args = [sys.executable, "-m", "vehicle", "--scenario", str(builtin_scenario("sim1")), "--id", "0",

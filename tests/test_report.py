@@ -14,6 +14,7 @@ from world.analysis.report import FIGURES, obstacle_outline, write_report
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
 
+@pytest.mark.slow
 def test_report_writes_figures_metrics_and_markdown(tmp_path):
     obstacles = [{"kind": "circle", "center": [250.0, 200.0], "radius": 20.0},
                  {"kind": "rectangle", "center": [300.0, -150.0], "half_length": 40.0,
@@ -38,6 +39,7 @@ def test_report_writes_figures_metrics_and_markdown(tmp_path):
     print(f"report written in {wall:.1f} s")   # a figure, not a test (no wall-clock asserts)
 
 
+@pytest.mark.slow
 def test_report_of_a_run_without_world_log(tmp_path):
     d = make_run(tmp_path / "run", t_end=60.0)
     (d / "logs" / "world.msgpack").unlink()

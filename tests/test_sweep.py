@@ -140,6 +140,7 @@ def run_dir_of(out: Path, slug: str) -> Path:
 
 
 @pytest.mark.unit
+@pytest.mark.slow
 def test_sweep_runs_resumes_and_aggregates(tmp_path):
     exp = write_exp(tmp_path, BASE)
     out = tmp_path / "out"
@@ -207,6 +208,7 @@ def test_sweep_runs_resumes_and_aggregates(tmp_path):
 
 
 @pytest.mark.unit
+@pytest.mark.slow
 def test_results_do_not_depend_on_the_executor(tmp_path):
     exp = write_exp(tmp_path, BASE)
     one = FakeRunner()
@@ -279,6 +281,7 @@ def test_intervals():
 
 
 @pytest.mark.unit
+@pytest.mark.slow
 def test_shipped_experiments_are_valid():
     ld = load_experiment(EXPERIMENTS / "loss_delay.toml")
     assert ld.info.mode == "processes" and ld.info.seeds == tuple(range(1, 21))     # 20 seeds per cell
@@ -295,6 +298,15 @@ def test_shipped_experiments_are_valid():
     lay = plan(load_experiment(EXPERIMENTS / "comms_layout.toml"))
     assert {(s.scenario.channel.report_layout, s.scenario.channel.modem) for s in lay} == {
         ("compact", "fsk80"), ("wide", "fsk80")}
+
+
+@pytest.mark.unit
+def test_shipped_experiments_load():
+    """The fast twin of test_shipped_experiments_are_valid (slow: it plans all 600 cells): every
+    shipped experiment loads, and the small ones plan."""
+    for p in sorted(EXPERIMENTS.glob("*.toml")):
+        load_experiment(p)
+    assert len(plan(load_experiment(EXPERIMENTS / "smoke.toml"))) == 2
 
 
 def _check_smoke(out: Path) -> list[dict]:
@@ -533,6 +545,7 @@ def test_bad_sweep_arguments_are_one_line_exit_2(tmp_path, capsys, argv, msg):
 
 
 @pytest.mark.unit
+@pytest.mark.slow
 def test_a_second_sweep_on_the_same_folder_is_refused(tmp_path):
     from world.runtime.sweep import SweepBusy, _lock
     (tmp_path / "o").mkdir()
@@ -546,6 +559,7 @@ def test_a_second_sweep_on_the_same_folder_is_refused(tmp_path):
 
 
 @pytest.mark.unit
+@pytest.mark.slow
 def test_jobs_work_without_dask_and_cluster_says_what_is_missing(tmp_path, monkeypatch, capsys):
     import sys
 
@@ -590,6 +604,7 @@ def test_section_key_grid_axes_with_string_values(tmp_path):
 
 
 @pytest.mark.unit
+@pytest.mark.slow
 def test_comms_schemes_experiment_is_valid():
     exp = load_experiment(EXPERIMENTS / "comms_schemes.toml")
     specs = plan(exp)

@@ -149,6 +149,7 @@ def test_live_feed_rebuilds_the_replay_document(run_dir):
 
 
 @pytest.mark.integration
+@pytest.mark.slow
 def test_gif_from_the_same_document(run_dir, tmp_path):
     from PIL import Image
 
@@ -163,6 +164,7 @@ def test_gif_from_the_same_document(run_dir, tmp_path):
 
 
 @pytest.mark.integration
+@pytest.mark.slow
 def test_mp4_needs_only_registry_packages(run_dir, tmp_path):
     from world.analysis.view.video import ffmpeg_path, write_video
     if ffmpeg_path() is None:
