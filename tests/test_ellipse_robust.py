@@ -93,7 +93,11 @@ def test_issue_rotated_thin_ellipse_on_axis():
     assert d[0] == pytest.approx(-4.7691, abs=1e-4)
 
 
-@pytest.mark.parametrize("ratio", [1.0, 1.0 + 1e-9, 1.5, 2.6, 20.0, 100.0, 1000.0])
+# a circle, a moderate and the most eccentric ellipse stay fast; the ratios between are slow
+@pytest.mark.parametrize("ratio", [1.0, pytest.param(1.0 + 1e-9, marks=pytest.mark.slow),
+                                   pytest.param(1.5, marks=pytest.mark.slow), 2.6,
+                                   pytest.param(20.0, marks=pytest.mark.slow),
+                                   pytest.param(100.0, marks=pytest.mark.slow), 1000.0])
 def test_random_points_everywhere(ratio):
     """Interior, exterior, near-boundary, near-axis points of rotated ellipses up to 1000:1."""
     g = rng(111, "ellipse-robust", str(ratio))

@@ -43,7 +43,8 @@ def _run(wall, params, steps=4000):
     return d_wp, d_obs.min()
 
 
-@pytest.mark.parametrize("name", list(WALLS))
+# one wall (the simplest) stays in the fast tier; the other four are slow (~1 s each alone)
+@pytest.mark.parametrize("name", [n if n == "2 circles" else pytest.param(n, marks=pytest.mark.slow) for n in WALLS])
 def test_composite_wall_every_start_reaches_the_waypoint(name):
     wall = WALLS[name]
     assert len(set(obstacle_groups(pack_obstacles(wall), P.rotor_group_gap))) == 1  # one group
