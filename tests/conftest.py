@@ -27,6 +27,18 @@ def pytest_collection_modifyitems(config, items):
             item.add_marker("integration" if item.path.name in INTEGRATION_FILES else "unit")
 
 
+def pytest_sessionstart(session):
+    """A cold numba cache (a fresh clone without ``auvfleet kernels``) is compiled here, once, with a
+    line saying so, instead of inside whichever test first meets a kernel (30-50 s charged to it)."""
+    from vehicle.kernels.coldstart import BANNER, cold, compile_all
+    if cold():
+        tr = session.config.pluginmanager.get_plugin("terminalreporter")
+        r = compile_all(stream=None)
+        if tr is not None:
+            tr.write_line(f"{BANNER}: {r['functions']} functions compiled in {r['seconds']:.1f} s "
+                          "before the tests (auvfleet kernels does this at install)")
+
+
 @pytest.fixture
 def short_sim1():
     """Simulation 1, cut to a short run (60 s simulated) for fleet tests."""

@@ -8,6 +8,7 @@
   auvfleet compare SWEEP_DIR --baseline KEY=VALUE [--baseline KEY=VALUE ...] [--metric M ...]
   auvfleet validate SCENARIO
   auvfleet demo [--out DIR]
+  auvfleet kernels [SCENARIO]
 
 SCENARIO is a path to a TOML file or the name of a built-in scenario (``sim1``, ``sim2``).
 Exit codes: 0 success, 1 the run failed, 2 bad input (config, arguments), 130 interrupted.
@@ -78,6 +79,8 @@ def run_inprocess_cli(scenario, run_dir: Path, quiet: bool = False) -> dict:
     from world.runtime.inprocess import run_inprocess_record
     from world.runtime.launcher import Progress
     prog = None if quiet else Progress()
+    from vehicle.kernels.coldstart import compile_all
+    compile_all(scenario, stream=None if quiet else sys.stderr)   # a cold cache says so, then compiles
 
     def progress(k, t, alive, wall):
         if prog:
@@ -174,6 +177,20 @@ def cmd_validate(args) -> int:
     return 0
 
 
+def cmd_kernels(args) -> int:
+    """Compile (or load) every kernel once, with a progress line: the install step, so the first
+    ``auvfleet run`` starts warm."""
+    from vehicle import kernels
+    from vehicle.kernels.coldstart import compile_all
+    scenario = _load(args.scenario, None) if args.scenario else None
+    r = compile_all(scenario, stream=sys.stderr)
+    if not kernels.compiled():
+        print("kernels: AUVFLEET_KERNELS=numpy selects the numpy reference: nothing to compile", file=sys.stderr)
+    elif not r["cold"]:
+        print(f"kernels: cache warm, loaded in {r['seconds']:.1f} s", file=sys.stderr)
+    return 0
+
+
 def cmd_demo(args) -> int:
     from vehicle.demo import run_demo
     out = Path(args.out) if args.out else Path("runs") / "demo"
@@ -241,6 +258,9 @@ def main(argv: list[str] | None = None) -> int:
     p = sub.add_parser("validate", help="check a scenario file")
     p.add_argument("scenario")
     p.set_defaults(fn=cmd_validate)
+    p = sub.add_parser("kernels", help="compile the numba kernels now (once after install)")
+    p.add_argument("scenario", nargs="?", default=None, help="compile for this scenario's types (default sim1)")
+    p.set_defaults(fn=cmd_kernels)
     p = sub.add_parser("demo", help="single-vehicle manoeuvre demo")
     p.add_argument("--out", default=None)
     p.set_defaults(fn=cmd_demo)

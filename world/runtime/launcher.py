@@ -87,12 +87,13 @@ def default_run_dir(scenario, root: Path = Path("runs")) -> Path:
     return p
 
 
-def warm_kernels(scenario) -> float:
+def warm_kernels(scenario, stream=None) -> float:
     """Compile (cold numba cache) or load every vehicle kernel in the launcher, once, before exec'd
     vehicles start: the cache is then written by one process, not by every vehicle at once in the
-    middle of the run (where a compile can outlast the world's ack deadline)."""
-    from vehicle import kernels
-    return kernels.warm_up(scenario)
+    middle of the run (where a compile can outlast the world's ack deadline). A cold cache shows
+    "compiling kernels (first run only)" on ``stream``."""
+    from vehicle.kernels.coldstart import compile_all
+    return compile_all(scenario, stream=stream)["seconds"]
 
 
 class RunDirInUse(RuntimeError):
@@ -146,8 +147,10 @@ def launch(scenario, run_dir: Path, *, quiet: bool = False, inherit_signals: boo
     world_end: dict | None = None
     started = False
     try:
+        from vehicle.kernels.coldstart import cold, wait_line
+        shown = None if quiet or not cold() else sys.stderr     # the first run says why it waits
         if not forkserver_enabled(env):
-            warm_kernels(scenario)              # before the world starts its join clock
+            warm_kernels(scenario, shown)       # before the world starts its join clock
         else:
             RunFolder(run_dir).make()
             sup.forkserver = ForkServer.start(resolved, env, open(RunFolder(run_dir).stderr("forkserver"), "ab"))
@@ -173,14 +176,18 @@ def launch(scenario, run_dir: Path, *, quiet: bool = False, inherit_signals: boo
                                f"(see {run_dir / 'logs' / 'world.err'})")
         if sup.forkserver is not None:
             warm_deadline = time.monotonic() + WARM_BUDGET_S
+            waiting = wait_line(shown) if shown is not None else None
             while (not sup.forkserver.wait_ready(0.5) and sup.forkserver.alive() and not interrupted
                    and world.proc.poll() is None and time.monotonic() < warm_deadline):
-                pass
+                if waiting is not None:
+                    waiting[0]()
+            if waiting is not None:
+                waiting[1]()
             if not sup.forkserver.wait_ready(0.0):
                 sup.forkserver.kill()               # warm-up failed or timed out: never leave it running
                 sup.forkserver = None               # and start the vehicles one by one
             if sup.forkserver is None and not interrupted and world.proc.poll() is None:
-                warm_kernels(scenario)          # the world's join budget includes WARM_BUDGET_S
+                warm_kernels(scenario, shown)   # the world's join budget includes WARM_BUDGET_S
         spawned_at = time.monotonic()
         for v in scenario.vehicles:
             if interrupted or world.proc.poll() is not None:
