@@ -437,7 +437,9 @@ class Tick(Message):
     published up to the end of the previous tick. ``relay``: the peer messages (Estimate or Frame
     wire bytes, as their senders encoded them) the live vehicles broadcast during the previous
     tick, in (sender, seq) order: the world collects them and hands every vehicle one bundle
-    (covered by this message's tag; the world checked each one's own on receipt)."""
+    (covered by this message's tag; the world checked each one's own on receipt).
+    ``same_sensing``: the vehicles that get no ``Sensing(k)`` because their sensed obstacle set
+    is the one of their last Sensing (issue 22: the world sends sensing only when it changes)."""
 
     TYPE: ClassVar[str] = "tick"
     k: int
@@ -447,10 +449,12 @@ class Tick(Message):
     stop: bool = False
     alive: tuple[int, ...] = ()
     relay: tuple[bytes, ...] = ()
+    same_sensing: tuple[int, ...] = ()
     SPEC: ClassVar[dict[str, Any]] = {"k": COUNT, "t": TIME, "dt": _Float(lo=0.0, lo_open=True),
                                       "counts": _IntMap(MAX_VID + 1), "stop": _Bool(),
                                       "alive": _IntTuple(MAX_VID + 1, 0, MAX_VID),
-                                      "relay": _BytesTuple(MAX_RELAY, MAX_BYTES)}
+                                      "relay": _BytesTuple(MAX_RELAY, MAX_BYTES),
+                                      "same_sensing": _IntTuple(MAX_VID + 1, 0, MAX_VID)}
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)

@@ -6,6 +6,8 @@ Format (every section optional except ``[[vehicles]]``; unknown keys are errors)
     [mission]    waypoint = [x, y] (m, NED; required), depth_m
     [criteria]   success criteria (defaults: Simulation 1's), see :class:`Criteria`
     [[vehicles]] id, position = [x, y], depth_m, heading_deg, speed
+    [fleet]      generate = { n, layout = "grid" | "line", spacing_m, columns, origin, ... } instead of
+                 [[vehicles]] (config/fleet.py; the resolved scenario lists the vehicles)
     [[obstacles]] kind = "circle" | "rectangle" | "ellipse" and its fields (see comms/obstacles.py)
     [[faults]]   kind = "sensor" (default): vehicle, channels = ["x", "y"], start_s, duration_s
                  kind = "modem_outage": vehicle, direction = "tx" | "rx" | "both", start_s, duration_s
@@ -354,10 +356,15 @@ class Scenario:
             d = float(np.atleast_1d(ob.distance_normal(wp[None, :])[0])[0])
             if d <= 0:
                 fail(f"obstacles[{i}]", f"covers the way-point {tuple(float(c) for c in wp)}")
-            for v in self.vehicles:
-                dv = float(np.atleast_1d(ob.distance_normal(np.asarray(v.position, float)[None, :])[0])[0])
-                if dv <= 0:
+            starts = np.array([v.position for v in self.vehicles], float)    # one call per obstacle
+            dv = np.atleast_1d(ob.distance_normal(starts)[0])
+            for v, dvi in zip(self.vehicles, dv):
+                if dvi <= 0:
                     fail(f"obstacles[{i}]", f"covers the start of vehicle {v.id}")
+        R = self.peers.interaction_radius_m
+        if 0 < R < self.guidance.waypoint_group_radius:
+            fail("peers.interaction_radius_m", f"{R} m is shorter than guidance.waypoint_group_radius "
+                 f"({self.guidance.waypoint_group_radius} m): the group centroid would lose members")
 
     def to_dict(self) -> dict:
         """Plain, TOML-able dict of the whole resolved scenario (defaults filled in)."""
@@ -382,11 +389,28 @@ def _array_of_tables(doc: dict, key: str, file: str) -> list[dict]:
     return value
 
 
+def _generated_fleet(fleet: Any, listed: tuple, file: str) -> tuple[VehicleSpec, ...]:
+    """``[fleet] generate = {...}`` (config/fleet.py) -> vehicle specs with ids 0..n-1."""
+    from config.fleet import FleetLayout, start_positions
+    if not isinstance(fleet, dict):
+        raise ConfigError(file, "fleet", "must be a table ([fleet])")
+    for key in fleet:
+        if key != "generate":
+            raise ConfigError(file, f"fleet.{key}", "unknown key (the one key is generate)")
+    if not isinstance(fleet.get("generate"), dict):
+        raise ConfigError(file, "fleet.generate", "must be a table: generate = { n = 128, layout = \"grid\" }")
+    if listed:
+        raise ConfigError(file, "fleet.generate", "give either [[vehicles]] or [fleet] generate, not both")
+    fl = build(FleetLayout, fleet["generate"], file=file, where="fleet.generate")
+    return tuple(VehicleSpec(id=i, position=p, depth_m=fl.depth_m, heading_deg=fl.heading_deg, speed=fl.speed)
+                 for i, p in enumerate(start_positions(fl)))
+
+
 def parse_scenario(doc: dict, *, file: str = "<scenario>") -> Scenario:
     """Build a :class:`Scenario` from a parsed TOML document."""
     if not isinstance(doc, dict):
         raise ConfigError(file, "", "top level must be a table")
-    known = {"run", "mission", "criteria", "vehicles", "obstacles", "faults", *SECTIONS}
+    known = {"run", "mission", "criteria", "vehicles", "obstacles", "faults", "fleet", *SECTIONS}
     for key in doc:
         if key not in known:
             import difflib
@@ -412,6 +436,8 @@ def parse_scenario(doc: dict, *, file: str = "<scenario>") -> Scenario:
 
     vehicles = tuple(build(VehicleSpec, t, file=file, where=f"vehicles[{i}]")
                      for i, t in enumerate(_array_of_tables(doc, "vehicles", file)))
+    if "fleet" in doc:
+        vehicles = _generated_fleet(doc["fleet"], vehicles, file)
     obstacles = []
     for i, t in enumerate(_array_of_tables(doc, "obstacles", file)):
         try:

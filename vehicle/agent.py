@@ -312,7 +312,10 @@ class VehicleAgent:
 
         pos = xh[S.X:S.Z]
         vel = ground_velocity(xh)
-        f, parts = total_force(pos, vel, self.waypoint, self.obstacles, self.peers.positions(),
+        peer_pos = self.peers.positions()
+        near = self._near(pos, peer_pos)
+        f, parts = total_force(pos, vel, self.waypoint, self.obstacles,
+                               peer_pos if near is None else peer_pos[near],
                                self.sc.guidance, rotor_state=self.rotor_state)
         self.rotor_state = parts.rotor_state
         cmd = condition(f, xh[S.U], xh[S.PSI], xh[S.R], self.sc.guidance)
@@ -336,14 +339,19 @@ class VehicleAgent:
 
         if self.k_sample % self.sc.logging.step_every == 0:
             peers = self.peers
+            ids, ppos, pvar, pcov, page = (peers.ids(), peers.positions(), peers.position_vars(),
+                                           peers.position_covs(), peers.ages(t))
+            if near is not None:                 # only the neighbourhood is logged (peers.interaction_radius_m)
+                ids = [i for i, keep in zip(ids, near) if keep]
+                ppos, pvar, pcov, page = ppos[near], pvar[near], pcov[near], page[near]
             self.log("step", t=t, x=self.x, xhat=xh, Pdiag=np.diag(self.ukf.P), y=y, u=self.u_act,
                      Pxy=float(self.ukf.P[S.X, S.Y]),
                      cmd=(cmd.udot_c, cmd.u_c, cmd.r_c, cmd.psi_c), force=f,
-                     peers=peers.ids(), peer_pos=peers.positions(),
-                     peer_var=peers.position_vars(),
+                     peers=ids, peer_pos=ppos,
+                     peer_var=pvar,
                      # believed position covariance of each peer (xx, xy, yy): the viewer's ellipses
-                     peer_cov=peers.position_covs(),
-                     peer_age=peers.ages(t),
+                     peer_cov=pcov,
+                     peer_age=page,
                      used=getattr(report, "used", None), gated=getattr(report, "gated", None),
                      nobs=len(self.obstacles))
 
@@ -353,6 +361,15 @@ class VehicleAgent:
         self.k_sample += 1
         self.t = self.k_sample * self.T
         return msg  # type: ignore[return-value]
+
+    def _near(self, pos: np.ndarray, peer_pos: np.ndarray) -> np.ndarray | None:
+        """Mask of the peers within ``peers.interaction_radius_m`` of ``pos``; None when every peer
+        counts (radius 0, the default: the arrays are then used as they are, bit for bit)."""
+        R = self.sc.peers.interaction_radius_m
+        if R <= 0.0 or not len(peer_pos):
+            return None
+        d = peer_pos - pos[None, :2]
+        return (d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1]) <= R * R
 
     def _own_cov(self, xh: np.ndarray) -> np.ndarray:
         """4x4 covariance of the own [x, y, vx, vy] estimate (what a report carries)."""

@@ -65,6 +65,7 @@ class VehicleNode(ProcessShell):
         self.agent = VehicleAgent(scenario, vid, log=self._log)
         self.ticks: dict[int, Tick] = {}
         self.sensing: dict[int, Sensing] = {}
+        self.held: Sensing | None = None          # the last Sensing used (issue 22: sent on change)
         self.next_k = 0
         self.telemetry_every = 10   # ticks
 
@@ -112,7 +113,7 @@ class VehicleNode(ProcessShell):
     def _ready(self, tick) -> bool:
         """Everything tick ``k`` depends on has arrived: its sensing (the tick carries the peers'
         estimates)."""
-        return tick.stop or tick.k in self.sensing
+        return tick.stop or tick.k in self.sensing or (self.id in tick.same_sensing and self.held is not None)
 
     def iterate(self) -> None:
         while self.exit_kind is None:
@@ -137,7 +138,10 @@ class VehicleNode(ProcessShell):
             self.request_exit("stop")
             return
         agent = self.agent
-        sensing = self.sensing.pop(tick.k)
+        # the world sends Sensing only when the sensed set changes; otherwise the held one stands
+        sensing = self.sensing.pop(tick.k) if tick.k in self.sensing else self.held
+        assert sensing is not None                 # _ready: a vehicle in same_sensing holds one
+        self.held = sensing
         heard = [m for m in map(self.inbox.accept_relayed, tick.relay) if m is not None]
         for m in vehicle_tick(agent, sensing, tick.alive, heard):
             self.pub_est.put(encode(m, self.secret))

@@ -52,8 +52,14 @@ class PeerParams:
                            "'cv' (constant velocity) or 'intent' (the sender's command, see peers.py)")
     intent_accel_noise: float = param(0.004, "m/s^2/sqrt(Hz)", "tuned: mean NEES ~2 on sim1, fsk80, tdma, seed 1",
                                       "white-noise acceleration density of the intent predictor's covariance")
+    interaction_radius_m: float = param(0.0, "m", "issue 22 (locality of large fleets)",
+                                        "peers believed farther than this from the own estimate are left out "
+                                        "of guidance and of the step log (their vertex pull is exp(-R^2/2d_c^2)-small "
+                                        "and their safety-disc push A_peer/R^2); 0 = every peer (the chapter)")
 
     def __post_init__(self) -> None:
+        if not self.interaction_radius_m >= 0:
+            raise ValueError("interaction_radius_m must be >= 0")
         if self.predictor not in PREDICTORS:
             raise ValueError(f"predictor must be one of {list(PREDICTORS)}, got {self.predictor!r}")
         if not self.intent_accel_noise >= 0:

@@ -13,7 +13,7 @@ from comms.messages import Sensing, Tick
 from comms.obstacles import to_wire
 from vehicle.agent import initial_state
 from world.clock import tick_time
-from world.model import WorldTracker, sensed
+from world.model import WorldTracker, clearances, sensed
 
 
 class WorldCore:
@@ -35,6 +35,8 @@ class WorldCore:
         self.counts: dict[int, int] = {vid: 0 for vid in scenario.ids}
         self.k = 0
         self.stop_reason: str | None = None
+        self.last_sensed: dict[int, tuple[int, ...]] = {}   # obstacle indices of each vehicle's last Sensing
+        self.same_sensing: tuple[int, ...] = ()              # this tick: vehicles sent no Sensing
         self.log("world_start", ids=self.alive, obstacles=self.obstacle_dicts,
                  waypoint=list(scenario.mission.waypoint), arrival_radius=radius)
         self.tracker.observe(0.0, self.truth, self.obstacles, scenario.mission.waypoint,
@@ -50,12 +52,36 @@ class WorldCore:
         obs = tuple(self.obstacle_wire[i] for i in idx)
         return Sensing(k=self.k, vehicle=vid, t=self.t, obstacles=obs)
 
+    def new_sensings(self) -> dict[int, Sensing]:
+        """This tick's Sensing messages: only for the live vehicles whose sensed obstacle set
+        differs from their last one (every vehicle at its first tick); the others are listed in
+        the tick's ``same_sensing`` and keep what they hold. One batched clearance call for all
+        live vehicles (the same per-point arithmetic as :meth:`sensing`)."""
+        ids = list(self.alive)
+        out: dict[int, Sensing] = {}
+        same: list[int] = []
+        if ids and self.obstacles:
+            xy = np.array([self.truth[v][6:8] for v in ids], float)
+            within = clearances(self.obstacles, xy) <= self.sc.world.sonar_range_m
+            sets = [tuple(int(i) for i in np.flatnonzero(row)) for row in within]
+        else:
+            sets = [() for _ in ids]
+        for vid, idx in zip(ids, sets):
+            if self.last_sensed.get(vid) == idx:
+                same.append(vid)
+                continue
+            self.last_sensed[vid] = idx
+            out[vid] = Sensing(k=self.k, vehicle=vid, t=self.t, obstacles=tuple(self.obstacle_wire[i] for i in idx))
+        self.same_sensing = tuple(same)
+        return out
+
     def tick(self, stop: bool = False, relay=()) -> Tick:
         """The current tick's message; ``relay``: the wire bytes of the peer messages the live
         vehicles broadcast during the previous tick, in (sender, seq) order."""
         return Tick(k=self.k, t=self.t, dt=self.sc.clock.tick_s,
                     counts={vid: self.counts[vid] for vid in sorted(self.counts)}, stop=stop,
-                    alive=tuple(self.alive), relay=tuple(relay))
+                    alive=tuple(self.alive), relay=tuple(relay),
+                    same_sensing=() if stop else tuple(v for v in self.same_sensing if v in self.alive))
 
     def on_result(self, vid: int, k: int, x: np.ndarray, sent: int) -> None:
         """Vehicle ``vid`` finished tick ``k``: its true state at the tick's end and its send count."""

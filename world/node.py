@@ -197,8 +197,8 @@ class WorldNode(ProcessShell):
             pacer.wait_for(core.k)
             self.results = {}
             self.pending = set(core.alive)
-            for vid in core.alive:
-                self.pub_sensing[vid].put(encode(core.sensing(vid), self.secret))
+            for vid, sensing in core.new_sensings().items():      # only where it changed (issue 22)
+                self.pub_sensing[vid].put(encode(sensing, self.secret))
             self.pub_tick.put(encode(core.tick(relay=self.relay), self.secret))
             if not self._pump(self._tick_complete, clock.ack_timeout_s):
                 if self.stop_signal:

@@ -33,15 +33,18 @@ def run_inprocess(scenario, run_dir: Path, *, progress=None, key: bytes | None =
         world = WorldCore(scenario, log=wlog.write)
         agents = {vid: VehicleAgent(scenario, vid, log=vlogs[vid].write) for vid in scenario.ids}
         in_flight: list[bytes] = []          # estimates broadcast during the previous tick
+        held: dict[int, Sensing] = {}        # each vehicle's last Sensing (sent only when it changes)
         t0 = time.monotonic()
         while True:
+            for vid, s in world.new_sensings().items():
+                held[vid] = cast(Sensing, decode(encode(s, key), key, expect="sensing"))
             # the world relays the previous tick's peer messages inside the tick (as over zenoh)
             tick = cast(Tick, decode(encode(world.tick(relay=in_flight), key), key, expect="tick"))
             heard = [cast(Estimate, decode(b, key, expect=PEER_TYPES)) for b in tick.relay]
             in_flight = []
             for vid in tick.alive:
                 agent = agents[vid]
-                sensing = cast(Sensing, decode(encode(world.sensing(vid), key), key, expect="sensing"))
+                sensing = held[vid]
                 for m in vehicle_tick(agent, sensing, tick.alive, heard):
                     in_flight.append(encode(m, key))
                 world.on_result(vid, tick.k, agent.truth, agent.seq)
