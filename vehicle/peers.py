@@ -264,7 +264,11 @@ class PeerTable:
         """Put belief ``b`` in its peer's row (a new row, in id order, for a new peer)."""
         ids = self._ids
         if b.peer in ids:
-            self._write_row(ids.index(b.peer), b)
+            i = ids.index(b.peer)
+            cv_before = self._intent[i] is None
+            self._write_row(i, b)
+            if (b.intent is None) == cv_before:
+                return                    # same predictor for this row: the cv row index stands
         else:
             i = bisect.bisect_left(ids, b.peer)
             ids.insert(i, b.peer)
