@@ -328,7 +328,8 @@ def main(argv=None) -> int:
     rows.append(("in-process, 4 vehicles: x real time", f"{args.sim_s / w_n:.1f}", f"{args.sim_s / w_c:.1f}",
                  "", ""))
 
-    targets_rtf = {4: 100.0, 16: 30.0, 32: 10.0}
+    targets_rtf = {4: 200.0, 16: 30.0, 32: 25.0, 64: 10.0, 128: 4.0}   # issue 22 (16: issue 13); N vs cost:
+    # bench/bench_scale.py (swarm128 cut to N, neighbourhood-only guidance)
     runs = {}
     if not args.skip_fleets:
         ref_runs = {n: zenoh_run(n, args.sim_s, {"AUVFLEET_KERNELS": "numpy"}) for n in before}
