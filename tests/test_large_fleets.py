@@ -84,3 +84,18 @@ def test_sensing_is_sent_only_when_the_sensed_set_changes():
     changed = core.new_sensings()
     assert list(changed) == [2] and changed[2] == core.sensing(2)
     assert core.tick().same_sensing == (0, 1, 3) and core.tick(stop=True).same_sensing == ()
+
+
+@pytest.mark.parametrize("n", [2, 40, 200])
+def test_the_spatial_index_agrees_with_the_distance_matrix(n):
+    from config.seeding import rng
+    from world import spatial
+    from world.model import pair_separations
+    xy = rng(7, "spatial-test", str(n)).uniform(0.0, 12.0 * np.sqrt(n), size=(n, 2))
+    xy[-1] = xy[0] + [1.0, 2.0]                                      # at least one close pair
+    d = pair_separations(xy)
+    a, b = spatial.close_pairs(xy, 5.3)
+    ra, rb = np.nonzero(np.triu(d < 5.3, 1))
+    assert a.tolist() == ra.tolist() and b.tolist() == rb.tolist() and len(a) >= 1
+    assert spatial.min_separation(xy) == float(d.min())             # the same value, bit for bit
+    assert spatial.min_separation(xy[:1]) == float("inf")

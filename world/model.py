@@ -11,6 +11,7 @@ import numpy as np
 
 from config.fields import param
 from vehicle import kernels
+from world import spatial
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -89,9 +90,15 @@ class CollisionBook:
                     self.collisions.append({"t": t, "kind": "obstacle", "vehicle": ids[a],
                                             "obstacle": int(b)})
         if len(ids) > 1:
-            s = pair_separations(xy)
-            self.min_separation = min(self.min_separation, float(s.min()))
-            for a, b in zip(*np.nonzero(np.triu(s < collision_distance, 1))):
+            if len(ids) >= spatial.INDEX_FROM:       # large fleets: a k-d tree, not the N x N matrix
+                self.min_separation = min(self.min_separation, spatial.min_separation(xy))
+                close = spatial.close_pairs(xy, collision_distance)
+            else:
+                s = pair_separations(xy)
+                self.min_separation = min(self.min_separation, float(s.min()))
+                ia, ib = np.nonzero(np.triu(s < collision_distance, 1))
+                close = (ia, ib)
+            for a, b in zip(*close):
                 key = ("vehicle", ids[a], ids[b])
                 if key not in self._in_contact:
                     self._in_contact.add(key)
