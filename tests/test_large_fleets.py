@@ -99,3 +99,22 @@ def test_the_spatial_index_agrees_with_the_distance_matrix(n):
     assert a.tolist() == ra.tolist() and b.tolist() == rb.tolist() and len(a) >= 1
     assert spatial.min_separation(xy) == float(d.min())             # the same value, bit for bit
     assert spatial.min_separation(xy[:1]) == float("inf")
+
+
+def test_a_peer_reporting_from_beyond_the_radius_leaves_the_table():
+    from comms.messages import Estimate
+    from vehicle.agent import VehicleAgent
+    sc = load_scenario(builtin_scenario("sim1"))
+    a = VehicleAgent(dataclasses.replace(sc, peers=dataclasses.replace(sc.peers, interaction_radius_m=60.0)), 0)
+    own = a.ukf.x[6:8]
+
+    def report(seq, dx):
+        x, y = float(own[0] + dx), float(own[1])
+        return Estimate(sender=1, seq=seq, t=0.0, pos=(x, y, 10.0), vel=(0.0, 0.0), heading=0.0, speed=0.0,
+                        cov=tuple(np.eye(4).ravel().tolist()), tx_pos=(x, y))
+    a._deliver(report(1, 100.0), 0.0)
+    assert a.peers.ids() == [] and a.counts["rx_far"] == 1
+    a._deliver(report(2, 50.0), 0.0)
+    assert a.peers.ids() == [1]
+    a._deliver(report(3, 70.0), 0.0)                                   # moved out: forgotten
+    assert a.peers.ids() == [] and a.counts["rx_far"] == 2

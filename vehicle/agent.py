@@ -462,6 +462,15 @@ class VehicleAgent:
             self._count("rx_poll")
             self.mac.on_poll(t, m.sender, m.poll)
             return
+        R = self.sc.peers.interaction_radius_m
+        if R > 0.0 and math.hypot(m.pos[0] - self.ukf.x[S.X], m.pos[1] - self.ukf.x[S.Y]) > R:
+            # locality (peers.interaction_radius_m): a peer reporting from beyond the radius is left
+            # out of the table too (guidance would ignore it); it is taken in again once it reports
+            # from within
+            self._count("rx_far")
+            if m.sender in self.peers.ids():
+                self.peers.forget(m.sender)
+            return
         state, cov, intent = _estimate_values(m)
         if not self.peers.receive(peer=m.sender, seq=m.seq, t_source=m.t, state=state, cov=cov, t_now=t,
                                   intent=intent):
