@@ -43,6 +43,7 @@ MAX_TELEMETRY_FIELDS = 64
 MAX_TELEMETRY_KEY = 64
 MAX_STATUS = 32
 MAX_FRAME_PAYLOAD = 2048
+MAX_CONTACTS = 512        # sonar contacts of one vehicle in one Sensing message (the largest fits MAX_BYTES)
 MAX_RELAY = 4096          # peer messages bundled in one Tick (the Tick's MAX_BYTES binds first)
 COV_SYMMETRY_RTOL = 1e-6
 COV_SYMMETRY_ATOL = 1e-9
@@ -323,6 +324,27 @@ class _Obstacles:
         return tuple(_obstacle(x, f"{name}[{i}]", strict) for i, x in enumerate(items))
 
 
+@dataclasses.dataclass(frozen=True)
+class _Contacts:
+    """Sonar contacts: up to ``max_len`` arrays of 5 finite floats
+    ``(t >= 0, range >= 0, bearing, elevation, intensity)`` (world/sonar.py)."""
+    max_len: int
+
+    def __call__(self, v: Any, name: str, strict: bool) -> tuple[tuple[float, ...], ...]:
+        items = _seq(v, name, strict)
+        if len(items) > self.max_len:
+            raise MessageError("schema", f"{name} has more than {self.max_len} contacts")
+        out = []
+        for i, c in enumerate(items):
+            t, r, b, e, a = _Vec(5)(c, f"{name}[{i}]", strict)
+            if t < 0 or r < 0:
+                raise MessageError("schema", f"{name}[{i}] has a negative time or range")
+            if abs(b) > 4.0 or abs(e) > 2.0:
+                raise MessageError("schema", f"{name}[{i}] bearing/elevation outside [-pi, pi] / [-pi/2, pi/2]")
+            out.append((t, r, b, e, a))
+        return tuple(out)
+
+
 VID = _Int(0, MAX_VID)
 COUNT = _Int(0, MAX_COUNT)
 TIME = _Float(lo=0.0)
@@ -406,15 +428,17 @@ PEER_TYPES = frozenset({"estimate", "frame"})   # what travels on fleet/estimate
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
 class Sensing(Message):
-    """Obstacles the world reports to one vehicle at tick ``k`` (wire form of comms.obstacles)."""
+    """Obstacles the world reports to one vehicle at tick ``k`` (wire form of comms.obstacles), and
+    the contacts of its sonar's pings during tick ``k - 1`` (world/sonar.py; empty without sonar)."""
 
     TYPE: ClassVar[str] = "sensing"
     k: int
     vehicle: int
     t: float
     obstacles: tuple[dict[str, Any], ...] = ()
+    contacts: tuple[tuple[float, ...], ...] = ()   # sonar: (t, range, bearing, elevation, intensity), no ids
     SPEC: ClassVar[dict[str, Any]] = {"k": COUNT, "vehicle": VID, "t": TIME,
-                                      "obstacles": _Obstacles(MAX_OBSTACLES)}
+                                      "obstacles": _Obstacles(MAX_OBSTACLES), "contacts": _Contacts(MAX_CONTACTS)}
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)

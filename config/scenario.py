@@ -11,7 +11,7 @@ Format (every section optional except ``[[vehicles]]``; unknown keys are errors)
                  kind = "modem_outage": vehicle, direction = "tx" | "rx" | "both", start_s, duration_s
                  kind = "partition": groups = [[0, 1], [2, 3]], start_s, duration_s
     [clock] [world] [plant] [measurement_noise] [process_noise] [estimator] [control]
-    [guidance] [peers] [channel] [logging] [zenoh]    -> the parameter dataclasses, see SECTIONS
+    [guidance] [peers] [channel] [logging] [zenoh] [sonar] [tracking]  -> the parameter dataclasses, see SECTIONS
 
 Errors are :class:`config.schema.ConfigError`, one line: ``FILE: KEY: problem``. Every cross-field
 rule is checked when a :class:`Scenario` is built (:meth:`Scenario.check`), so a scenario that
@@ -30,6 +30,7 @@ import numpy as np
 
 from comms.channel import ChannelParams
 from comms.obstacles import Obstacle, obstacle_from_dict
+from comms.ocean.sonar import SonarParams
 from comms.runlog import LogParams
 from comms.zenoh_config import ZenohParams
 from config.fields import param
@@ -41,6 +42,7 @@ from vehicle.guidance.params import GuidanceParams
 from vehicle.noise import MeasurementNoiseParams, ProcessNoiseParams
 from vehicle.peers import PeerParams
 from vehicle.state import STATE_NAMES
+from vehicle.tracking import TrackerParams
 from world.clock import ClockParams
 from world.model import WorldParams
 
@@ -59,6 +61,8 @@ SECTIONS: dict[str, type] = {
     "channel": ChannelParams,
     "logging": LogParams,
     "zenoh": ZenohParams,
+    "sonar": SonarParams,
+    "tracking": TrackerParams,
 }
 
 MAX_PLANT_SUBSTEPS = 10_000       # plant RK4 steps per sample T
@@ -211,6 +215,8 @@ class VehicleBlocks:
     peers: PeerParams
     channel: ChannelParams
     logging: LogParams
+    sonar: SonarParams
+    tracking: TrackerParams
 
     @property
     def spec(self) -> VehicleSpec:
@@ -228,6 +234,8 @@ class WorldBlocks:
     clock: ClockParams
     world: WorldParams
     guidance: GuidanceParams      # the cell size f (the default arrival radius is 3 f)
+    sonar: SonarParams
+    seed: int
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -253,6 +261,8 @@ class Scenario:
     channel: ChannelParams = _block("channel")
     logging: LogParams = _block("logging")
     zenoh: ZenohParams = _block("zenoh")
+    sonar: SonarParams = _block("sonar")
+    tracking: TrackerParams = _block("tracking")
     source: str = ""
 
     def __post_init__(self) -> None:
@@ -290,11 +300,13 @@ class Scenario:
                              clock=self.clock, plant=self.plant, measurement_noise=self.measurement_noise,
                              process_noise=self.process_noise, estimator=self.estimator,
                              control=self.control, guidance=self.guidance, peers=self.peers,
-                             channel=self.channel, logging=self.logging)
+                             channel=self.channel, logging=self.logging, sonar=self.sonar,
+                             tracking=self.tracking)
 
     def for_world(self) -> WorldBlocks:
         return WorldBlocks(ids=tuple(self.ids), vehicles=self.vehicles, obstacles=self.obstacles,
-                           mission=self.mission, clock=self.clock, world=self.world, guidance=self.guidance)
+                           mission=self.mission, clock=self.clock, world=self.world, guidance=self.guidance,
+                           sonar=self.sonar, seed=self.seed)
 
     # -- the cross-field rules ---------------------------------------------------------------
     def check(self) -> None:

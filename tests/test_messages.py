@@ -10,7 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from comms import auth
-from comms.messages import (MAX_BYTES, MAX_COUNT, MAX_OBSTACLES, SCHEMA_VERSION, TYPES, Ack,
+from comms.messages import (MAX_BYTES, MAX_COUNT, MAX_CONTACTS, MAX_OBSTACLES, SCHEMA_VERSION, TYPES, Ack,
                             Estimate, Frame, MessageError, Sensing, Telemetry, Tick, Truth, decode, encode)
 
 KEY = bytes(range(32))
@@ -192,7 +192,7 @@ def bad_bodies():
         ("estimate", dict(est, tx_pos=None), "schema"),
     ]
     circle = {"kind": "circle", "cx": 0.0, "cy": 0.0, "radius": 1.0}
-    sens = {"k": 1, "vehicle": 0, "t": 0.1, "obstacles": [circle]}
+    sens = {"k": 1, "vehicle": 0, "t": 0.1, "obstacles": [circle], "contacts": [[0.1, 30.0, 0.5, 0.0, 20.0]]}
     cases += [
         ("sensing", dict(sens, obstacles=[dict(circle, kind="square")]), "schema"),
         ("sensing", dict(sens, obstacles=[dict(circle, kind=None)]), "schema"),
@@ -204,6 +204,11 @@ def bad_bodies():
         ("sensing", dict(sens, obstacles=[circle] * (MAX_OBSTACLES + 1)), "schema"),
         ("sensing", dict(sens, obstacles=[[1.0, 2.0]]), "schema"),
         ("sensing", dict(sens, vehicle=5000), "schema"),
+        ("sensing", dict(sens, contacts=[[0.1, 30.0, 0.5, 0.0]]), "schema"),          # 4 numbers, not 5
+        ("sensing", dict(sens, contacts=[[0.1, -1.0, 0.5, 0.0, 20.0]]), "schema"),     # negative range
+        ("sensing", dict(sens, contacts=[[0.1, 30.0, 9.0, 0.0, 20.0]]), "schema"),     # bearing beyond pi
+        ("sensing", dict(sens, contacts=[[0.1, 30.0, math.nan, 0.0, 20.0]]), "nonfinite"),
+        ("sensing", dict(sens, contacts=[[0.1, 30.0, 0.5, 0.0, 20.0]] * (MAX_CONTACTS + 1)), "schema"),
         ("truth", {"sender": 1, "k": 1, "t": 0.0, "sent": 0, "x": [0.0] * 11}, "schema"),
         ("truth", {"sender": 1, "k": 1, "t": 0.0, "sent": 0, "x": [0.0] * 11 + [math.nan]}, "nonfinite"),
         ("tick", {"k": 1, "t": 0.0, "dt": 0.0, "counts": {}, "stop": False, "alive": []}, "schema"),
@@ -239,7 +244,9 @@ def test_duplicate_map_keys_are_malformed():
 def test_largest_sensing_fits():
     rect = {"kind": "rectangle", "cx": 1.0e3, "cy": -2.0e3, "half_length": 50.0, "half_breadth": 10.0,
             "heading": 0.123456789, "id": 2**31}
-    msg = Sensing(k=MAX_COUNT, vehicle=1023, t=1e6, obstacles=(rect,) * MAX_OBSTACLES)
+    contact = (1.0e6 + 0.123456789, 74.987654321, -3.14159, 0.0, 123.456789)
+    msg = Sensing(k=MAX_COUNT, vehicle=1023, t=1e6, obstacles=(rect,) * MAX_OBSTACLES,
+                  contacts=(contact,) * MAX_CONTACTS)
     assert decode(encode(msg, KEY), KEY) == msg
 
 

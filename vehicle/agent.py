@@ -42,6 +42,7 @@ from comms.channel import Link
 from comms.messages import Estimate, Frame
 from config.angles import wrap_angle
 from config.seeding import rng
+from vehicle import kernels
 from vehicle import state as S
 from vehicle.control import ControllerState, autopilot
 from vehicle.estimation import SPUKF
@@ -51,6 +52,7 @@ from vehicle.integrator import rk4_step
 from vehicle.noise import GaussMarkovBank, ProcessNoise
 from vehicle.peers import Intent, Limits, PeerBelief, PeerTable
 from vehicle.sensors import measure
+from vehicle.tracking import ANON_BASE, PeerTracker
 
 
 def initial_state(spec) -> np.ndarray:
@@ -169,6 +171,13 @@ class VehicleAgent:
         self.rotor_state = None  # the guidance rotor's circulation sides (hysteresis), state in/out
         self.u_act = np.zeros(S.N_INPUTS)
         self.obstacles: list = []
+        sonar = getattr(scenario, "sonar", None)
+        self.tracker: PeerTracker | None = None
+        self.own_history: list[tuple] = []     # own estimates of the last samples (sonar fixes)
+        if sonar is not None and sonar.enabled:
+            self.tracker = PeerTracker(scenario.tracking, sonar.range_sigma_m, math.radians(sonar.bearing_sigma_deg),
+                                       beam_rad=math.radians(sonar.beam_h_deg) if sonar.kind == "msis" else 0.0,
+                                       hull_length_m=sonar.hull_length_m)
         self.waypoint = np.asarray(scenario.mission.waypoint, float)
         self.depth_c = scenario.mission.depth_m
         self.t = 0.0
@@ -184,14 +193,30 @@ class VehicleAgent:
         """The obstacles the world says are within sonar range this tick."""
         self.obstacles = list(obstacles)
 
-    def start_tick(self, obstacles: list, alive) -> None:
-        """Begin a world tick: take the sensed obstacles and forget peers the world no longer lists
-        as alive. Both runners call this, so they cannot diverge on it."""
+    def start_tick(self, obstacles: list, alive, contacts=()) -> None:
+        """Begin a world tick: take the sensed obstacles, forget peers the world no longer lists
+        as alive, and hand the sonar's contacts of the previous tick to the peer tracker. Both
+        runners call this, so they cannot diverge on it."""
         self.sense(obstacles)
         self.alive = sorted(alive)
         for peer in self.peers.ids():
-            if peer not in alive:
+            if peer not in alive and peer < ANON_BASE:
                 self.forget_peer(peer)
+        if self.tracker is not None:
+            self.peers.advance(self.t)
+            self.tracker.process(self.t, contacts, self.own_history, self.peers, self.obstacles,
+                                 self._obstacle_clearance)
+            self.own_history = self.own_history[-self.samples_per_tick:]
+
+    def _obstacle_clearance(self, points: np.ndarray) -> np.ndarray:
+        """Distance (m) of each point to the nearest sensed obstacle (inf without obstacles)."""
+        if not self.obstacles:
+            return np.full(len(points), np.inf)
+        if kernels.compiled():
+            from vehicle.kernels.obstacles import signed_distances
+            return signed_distances(self.obstacles, np.asarray(points, float)).min(axis=1)
+        d = np.stack([np.atleast_1d(ob.distance_normal(points)[0]) for ob in self.obstacles], axis=1)
+        return d.min(axis=1)
 
     def _count(self, key: str) -> None:
         self.counts[key] = self.counts.get(key, 0) + 1
@@ -309,6 +334,12 @@ class VehicleAgent:
         y = measure(self.x, noise)
         report = self.ukf.update(y)
         xh = self.ukf.x
+        if self.tracker is not None:
+            P = self.ukf.P
+            v = ground_velocity(xh)
+            self.own_history.append((t, float(xh[S.X]), float(xh[S.Y]), float(xh[S.PSI]), float(P[S.X, S.X]),
+                                     float(P[S.X, S.Y]), float(P[S.Y, S.Y]), float(P[S.PSI, S.PSI]),
+                                     float(v[0]), float(v[1])))
 
         pos = xh[S.X:S.Z]
         vel = ground_velocity(xh)
@@ -466,7 +497,9 @@ class VehicleAgent:
                 "ukf_repairs": float(getattr(self.ukf, "repairs", 0))}
 
     def finish(self) -> None:
-        extra = {"drops": self.modem.drop_counts()} if self.modem is not None else {}
+        extra: dict = {"drops": self.modem.drop_counts()} if self.modem is not None else {}
+        if self.tracker is not None:
+            extra["tracker"] = dict(self.tracker.counts)
         self.log("end", t=self.t, x=self.x, counts=self.counts, **extra,
                  ukf_counts=dict(getattr(self.ukf, "counts", {})),
                  peers_dropped=self.peers.dropped, mac=self.mac.name, mac_sent=dict(self.mac.sent),

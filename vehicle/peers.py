@@ -229,6 +229,7 @@ class PeerTable:
         self._t = np.zeros(0)                      # time each row is valid at
         self._t_source = np.zeros(0)
         self._t_heard = np.zeros(0)
+        self._t_report = np.zeros(0)               # t_source of the last modem report (-inf: sonar only)
         self._seq: list[int] = []
         self._intent: list[Intent | None] = []     # intent predictor: the report's command, else None
         self._state0: list[np.ndarray | None] = []
@@ -243,7 +244,9 @@ class PeerTable:
                           t_heard=float(self._t_heard[i]), seq=self._seq[i], intent=self._intent[i],
                           state0=self._state0[i], cov0=self._cov0[i])
 
-    def _write_row(self, i: int, b: PeerBelief) -> None:
+    def _write_row(self, i: int, b: PeerBelief, report: bool = True) -> None:
+        if report:
+            self._t_report[i] = b.t_source
         self._t[i] = b.t
         self._state[i] = b.state
         self._cov[i] = b.cov
@@ -254,11 +257,12 @@ class PeerTable:
         self._state0[i] = b.state0
         self._cov0[i] = b.cov0
 
-    def _set(self, b: PeerBelief) -> None:
-        """Put belief ``b`` in its peer's row (a new row, in id order, for a new peer)."""
+    def _set(self, b: PeerBelief, report: bool = True) -> None:
+        """Put belief ``b`` in its peer's row (a new row, in id order, for a new peer); ``report``:
+        ``b`` comes from a modem report (its ``t_source`` is the stale check's reference)."""
         ids = self._ids
         if b.peer in ids:
-            self._write_row(ids.index(b.peer), b)
+            self._write_row(ids.index(b.peer), b, report)
         else:
             i = bisect.bisect_left(ids, b.peer)
             ids.insert(i, b.peer)
@@ -267,15 +271,17 @@ class PeerTable:
             self._t = np.insert(self._t, i, 0.0)
             self._t_source = np.insert(self._t_source, i, 0.0)
             self._t_heard = np.insert(self._t_heard, i, 0.0)
+            self._t_report = np.insert(self._t_report, i, -np.inf)
             for lst in (self._seq, self._intent, self._state0, self._cov0):
                 lst.insert(i, None)  # type: ignore[arg-type]
-            self._write_row(i, b)
+            self._write_row(i, b, report)
         self._index_rows()
 
     def _delete(self, rows: list[int]) -> None:
         keep = [i for i in range(len(self._ids)) if i not in set(rows)]
         self._state, self._cov = self._state[keep], self._cov[keep]
         self._t, self._t_source, self._t_heard = self._t[keep], self._t_source[keep], self._t_heard[keep]
+        self._t_report = self._t_report[keep]
         for name in ("_ids", "_seq", "_intent", "_state0", "_cov0"):
             lst = getattr(self, name)
             setattr(self, name, [lst[i] for i in keep])
@@ -315,7 +321,7 @@ class PeerTable:
         ``intent`` is used when the table's predictor is ``intent``."""
         if peer == self.own_id:
             return False
-        if peer in self._ids and t_source <= self._t_source[self._ids.index(peer)]:
+        if peer in self._ids and t_source <= self._t_report[self._ids.index(peer)]:
             return False   # out-of-order or duplicate: keep the newer belief
         belief = self.belief_from_report(peer=peer, seq=seq, t_source=t_source, state=state, cov=cov,
                                          t_now=t_now, intent=intent)
@@ -341,6 +347,33 @@ class PeerTable:
         for i, it in enumerate(self._intent):
             if it is not None:
                 self._write_row(i, self.predict(self._row_belief(i), t))
+
+    def fuse(self, peer: int, state: np.ndarray, cov: np.ndarray, t: float) -> None:
+        """A sonar fix updated ``peer``'s belief to ``state``/``cov`` at ``t`` (vehicle/tracking.py):
+        the row holds it, is predicted with constant velocity from now on (an intent belief gives up
+        its command until the next report), counts as heard and as fresh information at ``t``."""
+        i = self._ids.index(peer)
+        b = dataclasses.replace(self._row_belief(i), t=t, state=np.asarray(state, float).copy(),
+                                cov=np.asarray(cov, float).copy(), t_source=t, t_heard=t,
+                                intent=None, state0=None, cov0=None)
+        self._write_row(i, b, report=False)
+        self._index_rows()
+
+    def add_anonymous(self, peer: int, state: np.ndarray, cov: np.ndarray, t: float) -> None:
+        """A confirmed sonar track without identity (id >= tracking.ANON_BASE) joins the table."""
+        self._set(PeerBelief(peer=peer, t=t, state=np.asarray(state, float).copy(),
+                             cov=np.asarray(cov, float).copy(), t_source=t, t_heard=t, seq=0), report=False)
+
+    def add_noise(self, peer: int, q: float, dt: float) -> None:
+        """Add the cv white-noise acceleration covariance of density ``q`` over ``dt`` to ``peer``'s
+        belief (the tracker's manoeuvre allowance for beliefs it keeps)."""
+        i = self._ids.index(peer)
+        _, Qd = _cv_matrices(dt, q)
+        self._cov[i] = self._cov[i] + Qd
+
+    def arrays(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(M, 4)`` states and ``(M, 4, 4)`` covariances in id order (copies)."""
+        return self._state.copy(), self._cov.copy()
 
     def forget(self, peer: int) -> None:
         if peer in self._ids:

@@ -20,7 +20,7 @@ def vehicle_tick(agent, sensing: Sensing, alive: Iterable[int], heard: Iterable[
     ``heard``: the peer estimates of the previous tick (any order; own and dead senders skipped).
     """
     alive = tuple(alive)
-    agent.start_tick(obstacles_from_wire(sensing.obstacles), alive)
+    agent.start_tick(obstacles_from_wire(sensing.obstacles), alive, sensing.contacts)
     for m in sorted(heard, key=lambda m: (m.sender, m.seq)):
         if m.sender != agent.id and m.sender in alive:
             agent.hear(m)

@@ -9,11 +9,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from comms.messages import Sensing, Tick
+from comms.messages import MAX_CONTACTS, Sensing, Tick
 from comms.obstacles import to_wire
 from vehicle.agent import initial_state
 from world.clock import tick_time
 from world.model import WorldTracker, sensed
+from world.sonar import SonarWorld
 
 
 class WorldCore:
@@ -35,6 +36,11 @@ class WorldCore:
         self.counts: dict[int, int] = {vid: 0 for vid in scenario.ids}
         self.k = 0
         self.stop_reason: str | None = None
+        sonar = getattr(scenario, "sonar", None)
+        self.sonar = SonarWorld(sonar, scenario.seed, scenario.ids) if sonar is not None and sonar.enabled else None
+        self.contacts: dict[int, tuple] = {}        # each vehicle's contacts of the previous tick
+        self.sonar_overflow = 0                     # contacts beyond a Sensing message's MAX_CONTACTS
+        self.tick_start: dict[int, np.ndarray] = dict(self.truth)
         self.log("world_start", ids=self.alive, obstacles=self.obstacle_dicts,
                  waypoint=list(scenario.mission.waypoint), arrival_radius=radius)
         self.tracker.observe(0.0, self.truth, self.obstacles, scenario.mission.waypoint,
@@ -48,7 +54,7 @@ class WorldCore:
         """What vehicle ``vid`` senses at the start of the current tick (from its true position)."""
         idx = sensed(self.obstacles, self.truth[vid][6:8], self.sc.world.sonar_range_m)
         obs = tuple(self.obstacle_wire[i] for i in idx)
-        return Sensing(k=self.k, vehicle=vid, t=self.t, obstacles=obs)
+        return Sensing(k=self.k, vehicle=vid, t=self.t, obstacles=obs, contacts=self.contacts.get(vid, ()))
 
     def tick(self, stop: bool = False, relay=()) -> Tick:
         """The current tick's message; ``relay``: the wire bytes of the peer messages the live
@@ -78,6 +84,8 @@ class WorldCore:
                              self.sc.world.collision_distance_m)
         self.log("truth", k=self.k, t=t_end, ids=list(self.alive),
                  x=[self.truth[v] for v in self.alive])
+        if self.sonar is not None:
+            self._scan(self.t, t_end, live_truth)
         self.k += 1
         if not self.alive:
             self.stop_reason = "no vehicles alive"
@@ -87,12 +95,32 @@ class WorldCore:
             self.stop_reason = "time limit"
         return self.stop_reason is not None
 
+    def _scan(self, t0: float, t1: float, live_truth: dict) -> None:
+        """Play every live vehicle's sonar pings of the tick ``[t0, t1)`` (world/sonar.py); their
+        contacts go out with the next tick's sensing, their truth labels to the world's log."""
+        assert self.sonar is not None
+        start = {v: self.tick_start.get(v, x) for v, x in live_truth.items()}
+        self.contacts = {}
+        for vid in self.alive:
+            cs = self.sonar.scan(vid, t0, t1, start, live_truth, self.obstacles)
+            if len(cs) > MAX_CONTACTS:       # the strongest returns fit the message; the rest are counted
+                self.sonar_overflow += len(cs) - MAX_CONTACTS
+                cs = sorted(cs, key=lambda c: -c.intensity)[:MAX_CONTACTS]
+                cs.sort(key=lambda c: c.t)
+            self.contacts[vid] = tuple(c.wire() for c in cs)
+            if cs:
+                self.log("sonar", vehicle=vid, t=t1, contacts=[c.wire() for c in cs],
+                         labels=[c.label for c in cs])
+        self.tick_start = dict(live_truth)
+
     def summary(self) -> dict:
         tr = self.tracker
         return {"stop_reason": self.stop_reason, "t_end": self.t, "ticks": self.k,
                 "alive": list(self.alive), "dead": {str(k): v for k, v in self.dead.items()},
                 "collisions": tr.collisions, "min_clearance": tr.min_clearance,
                 "min_separation": tr.min_separation,
+                **({"sonar_pings": sum(self.sonar.pings.values()), "sonar_overflow": self.sonar_overflow}
+                   if self.sonar is not None else {}),
                 "arrived_since": {str(k): v for k, v in tr.arrived_since.items()}}
 
     def finish(self) -> dict:

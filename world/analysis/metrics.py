@@ -37,6 +37,7 @@ import numpy as np
 
 from comms.runfolder import RunFolder
 from config.angles import wrap_angle
+from world.analysis.tracking_metrics import sonar_stats, tracking_stats
 from world.analysis.rundata import RunLogs, load_run
 from world.model import CollisionBook, clearances
 
@@ -683,6 +684,7 @@ def analyze(run_dir: Path) -> Analysis:
         "peer_nees_mean": nees["mean"], "peer_nees_step_in_band_frac": nees["step_in_band_frac"],
         "peer_nees_sample_in_band_frac": nees["sample_in_band_frac"],
         "peer_nees_step_above_frac": nees["step_above_frac"],
+        **tracking_stats(series), **sonar_stats(logs.world, len(ids), t_end),
         "reports_per_vehicle_min": frames["reports_per_vehicle_min"],
         "polls_per_vehicle_min": frames["polls_per_vehicle_min"],
         "delivered_ratio": lat["delivered_ratio"], "latency_mean_s": lat["latency_mean_s"],
