@@ -174,3 +174,16 @@ def test_kf_update_is_the_textbook_update():
     x, P = kf_update(np.zeros(4), np.eye(4), np.array([1.0, 0.0]), np.eye(2))
     assert x == pytest.approx([0.5, 0.0, 0.0, 0.0])
     assert P[0, 0] == pytest.approx(0.5) and P[2, 2] == pytest.approx(1.0)
+
+
+def test_batched_conversion_equals_the_single_one():
+    from vehicle.tracking import contact_positions
+    rng = np.random.default_rng(3)
+    own = np.column_stack([np.zeros(50), rng.normal(0, 50, (50, 2)), rng.uniform(-3, 3, 50),
+                           rng.uniform(0, 2, 50), rng.uniform(-0.5, 0.5, 50), rng.uniform(0, 2, 50),
+                           rng.uniform(0, 1e-3, 50), np.zeros((50, 2))])
+    r, b, sb = rng.uniform(1, 75, 50), rng.uniform(-3, 3, 50), rng.uniform(1e-3, 0.1, 50)
+    Z, R = contact_positions(r, b, own, S_R, sb)
+    for k in range(50):
+        z1, R1 = contact_position(r[k], b[k], tuple(own[k]), S_R, sb[k])
+        assert Z[k] == pytest.approx(z1, abs=1e-9) and R[k] == pytest.approx(R1, rel=1e-9, abs=1e-12)

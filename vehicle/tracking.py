@@ -94,6 +94,20 @@ def contact_position(r: float, b: float, own, s_r: float, s_b: float) -> tuple[n
     return z, 0.5 * (R + R.T)
 
 
+def contact_positions(r: np.ndarray, b: np.ndarray, own: np.ndarray, s_r: float,
+                      s_b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`contact_position` of K contacts at once: ``own`` (K, 10) rows of own fixes."""
+    a = own[:, 3] + b
+    c, s = np.cos(a), np.sin(a)
+    Z = np.stack([own[:, 1] + r * c, own[:, 2] + r * s], axis=1)
+    vr, vb = s_r * s_r, s_b * s_b + own[:, 7]            # range and bearing (+ own heading) variances
+    R = np.empty((len(r), 2, 2))
+    R[:, 0, 0] = c * c * vr + (r * s) ** 2 * vb + own[:, 4]
+    R[:, 1, 1] = s * s * vr + (r * c) ** 2 * vb + own[:, 6]
+    R[:, 0, 1] = R[:, 1, 0] = c * s * vr - r * r * s * c * vb + own[:, 5]
+    return Z, R
+
+
 def mahalanobis2(states: np.ndarray, covs: np.ndarray, z: np.ndarray, R: np.ndarray) -> np.ndarray:
     """``(M,)`` squared Mahalanobis distances of position measurement ``z`` to each belief."""
     nu = z[None, :] - states[:, :2]
@@ -161,52 +175,44 @@ class PeerTracker:
         ``peers``: the peer table (advanced to ``t``); ``clearance(points (K, 2)) -> (K,)``: distance
         to the nearest mapped obstacle (inf without obstacles)."""
         self._maneuver(t, peers)
-        by_ping: dict[float, list] = {}
-        for c in contacts:
-            by_ping.setdefault(float(c[0]), []).append(c)
-        for tc in sorted(by_ping):
-            own = _own_at(history, tc)
-            if own is None:
-                continue
-            zs, Rs = [], []
-            for c in by_ping[tc]:
-                self.counts["contacts"] += 1
-                z, R = contact_position(float(c[1]), float(c[2]), own, self.s_r, self.bearing_sigma(float(c[1])))
-                zs.append(z)
-                Rs.append(R)
-            Z = np.array(zs)
+        if len(contacts) and history:
+            C = np.asarray(contacts, float).reshape(-1, 5)
+            H = np.asarray(history, float)
+            # the own estimate of the last sample at or before each contact (the first if none is)
+            row = np.maximum(np.searchsorted(H[:, 0], C[:, 0] + 1e-9, side="right") - 1, 0)
+            Z, R = contact_positions(C[:, 1], C[:, 2], H[row], self.s_r, self.bearing_sigmas(C[:, 1]))
+            self.counts["contacts"] += len(C)
             keep = clearance(Z) > self.p.obstacle_margin_m if obstacles else np.ones(len(Z), bool)
             self.counts["obstacle_returns"] += int((~keep).sum())
-            idx = np.flatnonzero(keep)
-            if not len(idx):
-                continue
-            self._ping(t, tc, Z[idx], [Rs[i] for i in idx], peers, np.array(own[8:10], float))
+            for tc in np.unique(C[keep, 0]):
+                idx = np.flatnonzero(keep & (C[:, 0] == tc))
+                own = H[row[idx[0]]]
+                self._ping(t, float(tc), Z[idx], list(R[idx]), peers, own[8:10].copy())
         self._life_cycle(t, peers)
 
-    def bearing_sigma(self, r: float) -> float:
-        """Bearing sigma (rad) of a contact at range ``r``."""
+    def bearing_sigmas(self, r: np.ndarray) -> np.ndarray:
+        """Bearing sigma (rad) of contacts at ranges ``r``."""
         if self.beam <= 0:
-            return self.s_b
-        width = self.beam + 2.0 * math.atan2(self.hull / 2.0, max(r, 1.0))
-        return math.sqrt(self.s_b ** 2 + width ** 2 / 12.0)
+            return np.full(len(r), self.s_b)
+        width = self.beam + 2.0 * np.arctan2(self.hull / 2.0, np.maximum(r, 1.0))
+        return np.sqrt(self.s_b ** 2 + width ** 2 / 12.0)
 
     def _ping(self, t: float, tc: float, Z: np.ndarray, Rs: list, peers, v_own: np.ndarray) -> None:
         ids = peers.ids()
         free = list(range(len(Z)))
         if ids:
             states, covs = peers.arrays()
-            dtb = t - tc                  # bring the contact to the beliefs' time with their velocity
-            cost = np.full((len(ids), len(Z)), _BIG)
-            for k in range(len(Z)):
-                zk = Z[k][None, :] + dtb * states[:, 2:4]
-                for m in range(len(ids)):
-                    Rk = Rs[k] + dtb * dtb * covs[m, 2:4, 2:4]
-                    cost[m, k] = mahalanobis2(states[m:m + 1], covs[m:m + 1], zk[m], Rk)[0]
+            dtb = t - tc                  # bring the contacts to the beliefs' time with their velocity
+            Rm = np.asarray(Rs)                                                     # (K, 2, 2)
+            zk = Z[None, :, :] + dtb * states[:, None, 2:4]                        # (M, K, 2)
+            nu = zk - states[:, None, :2]
+            Sm = covs[:, None, :2, :2] + Rm[None] + dtb * dtb * covs[:, None, 2:4, 2:4]
+            det = Sm[..., 0, 0] * Sm[..., 1, 1] - Sm[..., 0, 1] * Sm[..., 1, 0]
+            cost = (nu[..., 0] ** 2 * Sm[..., 1, 1] - 2 * nu[..., 0] * nu[..., 1] * Sm[..., 0, 1]
+                    + nu[..., 1] ** 2 * Sm[..., 0, 0]) / det                         # (M, K) squared Mahalanobis
             pairs = gnn(cost, self.p.gate_chi2)
             for m, k in pairs:
-                zk = Z[k] + dtb * states[m, 2:4]
-                Rk = Rs[k] + dtb * dtb * covs[m, 2:4, 2:4]
-                x, P = kf_update(states[m], covs[m], zk, Rk)
+                x, P = kf_update(states[m], covs[m], zk[m, k], Rm[k] + dtb * dtb * covs[m, 2:4, 2:4])
                 peers.fuse(ids[m], x, P, t)
                 self.t_noise[ids[m]] = t
                 if ids[m] >= ANON_BASE:
@@ -214,9 +220,8 @@ class PeerTracker:
                 self.counts["associated"] += 1
             taken = {k for _, k in pairs}
             # a contact next to a belief is that peer (association lost it to the gate), not a new one
-            near = [k for k in free if k not in taken and float(np.min(np.hypot(
-                *(Z[k][None, :] + dtb * states[:, 2:4] - states[:, :2]).T))) < self.p.spawn_exclusion_m]
-            free = [k for k in free if k not in taken and k not in near]
+            dist = np.hypot(nu[..., 0], nu[..., 1]).min(axis=0)                   # (K,)
+            free = [k for k in free if k not in taken and dist[k] >= self.p.spawn_exclusion_m]
         for k in free:
             self._tentative(t, tc, Z[k], Rs[k], peers, v_own)
 
@@ -302,14 +307,3 @@ class PeerTracker:
             kept.append(aid)
 
 
-def _own_at(history, tc: float):
-    """The last own estimate at or before ``tc`` (the first one if all are later; None if empty)."""
-    if not history:
-        return None
-    best = history[0]
-    for h in history:
-        if h[0] <= tc + 1e-9:
-            best = h
-        else:
-            break
-    return best

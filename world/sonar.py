@@ -27,7 +27,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from comms.ocean.sonar import SonarParams, hull_ts_db, noise_level_db, p_detect, snr_db
-from config.angles import wrap_angle
 from config.seeding import rng
 from world.model import clearances
 
@@ -52,9 +51,14 @@ class Contact:
         return (self.t, self.range, self.bearing, self.elevation, self.intensity)
 
 
+def _wrap(a: float) -> float:
+    """Scalar :func:`config.angles.wrap_angle` (the same formula, without numpy's overhead)."""
+    return math.pi - (math.pi - a) % (2.0 * math.pi)
+
+
 def _lerp_state(x0: np.ndarray, x1: np.ndarray, a: float) -> tuple[float, float, float, float]:
     """(x, y, z, psi) at fraction ``a`` of the tick between the two true states (NED)."""
-    psi = x0[11] + a * wrap_angle(x1[11] - x0[11])
+    psi = x0[11] + a * _wrap(x1[11] - x0[11])
     return (x0[6] + a * (x1[6] - x0[6]), x0[7] + a * (x1[7] - x0[7]), x0[8] + a * (x1[8] - x0[8]), psi)
 
 
@@ -106,8 +110,8 @@ class SonarWorld:
                 if r > R or r <= 0.0 or abs(math.atan2(dz, rh)) > half_v:
                     continue
                 los = math.atan2(dy, dx)
-                bearing = wrap_angle(los - psi)
-                aspect = wrap_angle(psij - los)
+                bearing = _wrap(los - psi)
+                aspect = _wrap(psij - los)
                 extent = p.hull_length_m * abs(math.sin(aspect)) + _HULL_BEAM_M
                 if self._in_beam(head, bearing, math.atan2(extent / 2, r)):
                     cands.append((i, j, r, bearing, aspect))
@@ -143,7 +147,7 @@ class SonarWorld:
                 continue
             meas_b = head if p.kind == "msis" else bearing
             out.append(Contact(t=t, range=max(r + p.range_sigma_m * g.standard_normal(), 0.0),
-                               bearing=float(wrap_angle(meas_b + sb * g.standard_normal())), elevation=0.0,
+                               bearing=float(_wrap(meas_b + sb * g.standard_normal())), elevation=0.0,
                                intensity=float(snr), label=int(j)))
         for rb, s in zip(rays, hits):
             if not np.isfinite(s):
@@ -152,7 +156,7 @@ class SonarWorld:
             if g.random() >= p_detect(p, snr):
                 continue
             out.append(Contact(t=t, range=max(float(s) + p.range_sigma_m * g.standard_normal(), 0.0),
-                               bearing=float(wrap_angle(rb + sb * g.standard_normal())), elevation=0.0,
+                               bearing=float(_wrap(rb + sb * g.standard_normal())), elevation=0.0,
                                intensity=float(snr), label=OBSTACLE))
         n = int(g.poisson(p.clutter_per_ping)) if p.clutter_per_ping > 0 else 0
         for _ in range(n):
@@ -161,7 +165,7 @@ class SonarWorld:
                 b = head + math.radians(p.beam_h_deg) * (g.random() - 0.5)
             else:
                 b = math.radians(p.sector_deg) * (g.random() - 0.5)
-            out.append(Contact(t=t, range=float(r), bearing=float(wrap_angle(b)), elevation=0.0,
+            out.append(Contact(t=t, range=float(r), bearing=float(_wrap(b)), elevation=0.0,
                                intensity=float(p.detect_threshold_db + p.detect_spread_db * g.exponential()),
                                label=CLUTTER))
         return out
@@ -170,7 +174,7 @@ class SonarWorld:
         p = self.p
         step = math.radians(p.step_deg)
         if p.sector_deg >= 360.0:
-            self.head[vid] = wrap_angle(self.head[vid] + step)
+            self.head[vid] = _wrap(self.head[vid] + step)
             return
         half = math.radians(p.sector_deg) / 2
         h = self.head[vid] + self.sweep[vid] * step
@@ -182,7 +186,7 @@ class SonarWorld:
     def _in_beam(self, head: float, bearing: float, half_extent: float) -> bool:
         p = self.p
         if p.kind == "msis":
-            return abs(wrap_angle(bearing - head)) <= math.radians(p.beam_h_deg) / 2 + half_extent
+            return abs(_wrap(bearing - head)) <= math.radians(p.beam_h_deg) / 2 + half_extent
         return abs(bearing) <= math.radians(p.sector_deg) / 2
 
     def _rays(self, head: float) -> np.ndarray:

@@ -18,6 +18,8 @@ from pathlib import Path
 import numpy as np
 
 from comms.runfolder import RunFolder
+from world.analysis.sonar_figure import CAPTION as SONAR_CAPTION
+from world.analysis.sonar_figure import fig_sonar
 from world.analysis.metrics import IPSI, IU, IX, IY, Analysis, analyze, plain, wrap, write_metrics
 
 FIG_DPI = 110
@@ -325,6 +327,7 @@ FIGURES = {   # file name -> (builder, caption)
     "frames.png": (fig_frames, ("Frames on a time axis per vehicle: airtime bars of what it sent "
                                 "(colour: what its receivers made of them) and of what it received "
                                 "(colour: outcome); collisions show as overlapping red bars.")),
+    "sonar.png": (fig_sonar, SONAR_CAPTION),
 }
 
 
@@ -399,8 +402,8 @@ def write_report(run_dir: Path) -> Path:
     figdir.mkdir(exist_ok=True)
     made = []
     for name, (builder, _) in FIGURES.items():
-        builder(a, figdir / name)
-        made.append(name)
+        if builder(a, figdir / name) is not None:     # a builder returns None where it does not apply
+            made.append(name)
     out = folder.report
     out.write_text(report_markdown(metrics, made))
     return out
