@@ -49,11 +49,11 @@ def fig_sonar(a, path: Path) -> Path | None:
     if s is not None:
         tracks: dict[int, list] = {}
         for r in s.rows:
-            for pid, p in zip(r.get("peers") or (), r.get("peer_pos") or ()):
-                tracks.setdefault(int(pid), []).append(p[:2])
+            for pid, pp in zip(r.get("peers") or (), r.get("peer_pos") or ()):
+                tracks.setdefault(int(pid), []).append(pp[:2])
         for pid, pts in sorted(tracks.items()):
-            p = np.asarray(pts)
-            ax1.plot(p[:, 1], p[:, 0], lw=0.8, alpha=0.8,
+            path_xy = np.asarray(pts)
+            ax1.plot(path_xy[:, 1], path_xy[:, 0], lw=0.8, alpha=0.8,
                      label=f"belief {pid}" + (" (anonymous)" if pid >= 1024 else " (modem)")
                      if len(tracks) <= 12 else None)
         ax1.plot(s.x[:, 7], s.x[:, 6], color=col.get(vid, "k"), lw=1.5, label=f"vehicle {vid} (true path)")
@@ -67,7 +67,7 @@ def fig_sonar(a, path: Path) -> Path | None:
         for t, x in zip(sv.t, sv.x):
             at.setdefault(round(float(t), 6), {})[v] = x[6:8]
     for v, sv in sorted(a.series.items()):
-        o = []
+        o: list[float] = []
         for t, r in zip(sv.t, sv.rows):
             truth = [p for j, p in at.get(round(float(t), 6), {}).items() if j != v]
             X = np.asarray(r.get("peer_pos") or np.zeros((0, 2)), float).reshape(-1, 2)[:, :2]
