@@ -67,12 +67,12 @@ def fig_sonar(a, path: Path) -> Path | None:
         for t, x in zip(sv.t, sv.x):
             at.setdefault(round(float(t), 6), {})[v] = x[6:8]
     for v, sv in sorted(a.series.items()):
-        o: list[float] = []
+        series: list[float] = []
         for t, r in zip(sv.t, sv.rows):
             truth = [p for j, p in at.get(round(float(t), 6), {}).items() if j != v]
             X = np.asarray(r.get("peer_pos") or np.zeros((0, 2)), float).reshape(-1, 2)[:, :2]
-            o.append(ospa(X, np.asarray(truth).reshape(-1, 2)))
-        ax2.plot(sv.t, o, lw=0.8, color=col.get(v), label=f"vehicle {v}")
+            series.append(ospa(X, np.asarray(truth).reshape(-1, 2)))
+        ax2.plot(sv.t, series, lw=0.8, color=col.get(v), label=f"vehicle {v}")
     ax2.set_ylim(0, OSPA_C_M * 1.05)
     ax2.set_xlabel("time (s)")
     ax2.set_ylabel(f"OSPA (m, c = {OSPA_C_M:g}, p = 2)")
