@@ -41,6 +41,10 @@ def test_without_comms_the_fleet_tracks_its_peers_by_sonar(tmp_path):
     assert CLUTTER in labels and any(lab >= 0 for lab in labels)
     m = compute_metrics(tmp_path / "run")["scalars"]
     assert m["ospa_mean_m"] is not None and m["sonar_peer_detections_per_vehicle_min"] > 0
+    from world.analysis.report import write_report
+    report = write_report(tmp_path / "run").read_text()
+    assert (tmp_path / "run" / "figures" / "sonar.png").stat().st_size > 10_000
+    assert "sonar.png" in report
 
 
 @pytest.mark.integration
