@@ -187,3 +187,16 @@ def test_batched_conversion_equals_the_single_one():
     for k in range(50):
         z1, R1 = contact_position(r[k], b[k], tuple(own[k]), S_R, sb[k])
         assert Z[k] == pytest.approx(z1, abs=1e-9) and R[k] == pytest.approx(R1, rel=1e-9, abs=1e-12)
+
+
+def test_two_tentative_tracks_of_one_ping_confirm_independently():
+    """Regression (a sweep run crashed): confirming the second of two tentative tracks started on
+    the same ping removed it from the list by comparing arrays."""
+    peers = PeerTable(0, PeerParams())
+    tr = PeerTracker(TrackerParams(), S_R, S_B)
+    for k in range(3):
+        t = float(k)
+        peers.advance(t)
+        tr.process(t, [contact(t, own_fix(t), (0.0, 30.0)), contact(t, own_fix(t), (30.0, 0.0))],
+                   [own_fix(t)], peers, (), no_obstacles)
+    assert len(peers) == 2 and tr.counts["confirmed"] == 2

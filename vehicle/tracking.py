@@ -139,7 +139,7 @@ def kf_update(state: np.ndarray, cov: np.ndarray, z: np.ndarray, R: np.ndarray) 
     return x, 0.5 * (P + P.T)
 
 
-@dataclass
+@dataclass(eq=False)     # identity: list.remove must not compare the arrays
 class Tentative:
     """A track not yet confirmed: its last contact and a velocity prior (the own vehicle's: peers
     in formation move like it; a difference of two contacts a ping apart is mostly noise)."""
