@@ -194,9 +194,13 @@ def test_two_tentative_tracks_of_one_ping_confirm_independently():
     the same ping removed it from the list by comparing arrays."""
     peers = PeerTable(0, PeerParams())
     tr = PeerTracker(TrackerParams(), S_R, S_B)
+    # A is seen at t = 0 and 2, B at 0, 1 and 2: at t = 2 both tentatives share t_first and t_last,
+    # A comes first in the list, and B (three hits) is confirmed and removed
+    seen = {0: [(0.0, 30.0), (30.0, 0.0)], 1: [(30.0, 0.0)], 2: [(0.0, 30.0), (30.0, 0.0)]}
     for k in range(3):
         t = float(k)
         peers.advance(t)
-        tr.process(t, [contact(t, own_fix(t), (0.0, 30.0)), contact(t, own_fix(t), (30.0, 0.0))],
-                   [own_fix(t)], peers, (), no_obstacles)
-    assert len(peers) == 2 and tr.counts["confirmed"] == 2
+        tr.process(t, [contact(t, own_fix(t), p) for p in seen[k]], [own_fix(t)], peers, (), no_obstacles)
+    assert len(peers) == 1 and tr.counts["confirmed"] == 1
+    assert peers.positions()[0] == pytest.approx([30.0, 0.0], abs=0.5)
+    assert len(tr.tentative) == 1 and tr.tentative[0].hits == 2
