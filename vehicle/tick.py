@@ -20,7 +20,11 @@ def vehicle_tick(agent, sensing: Sensing, alive: Iterable[int], heard: Iterable[
     ``heard``: the peer estimates of the previous tick (any order; own and dead senders skipped).
     """
     alive = tuple(alive)
-    agent.start_tick(obstacles_from_wire(sensing.obstacles), alive)
+    # a Sensing held over from an earlier tick (the Tick's same_sensing) keeps its obstacles, but
+    # its sonar contacts were taken when it arrived
+    fresh = sensing.k != agent.sensing_k
+    agent.sensing_k = sensing.k
+    agent.start_tick(obstacles_from_wire(sensing.obstacles), alive, sensing.contacts if fresh else ())
     for m in sorted(heard, key=lambda m: (m.sender, m.seq)):
         if m.sender != agent.id and m.sender in alive:
             agent.hear(m)
