@@ -29,6 +29,7 @@ from config.fields import param
 from config.seeding import rng
 
 MACS = ("broadcast", "tdma", "poll", "event")
+SLOT_REUSE = ("off", "handover")   # poll / event: a released TDMA slot goes to one beneficiary (mac.py)
 BROADCAST_PHASES = ("aligned", "random")
 DRAWS_PER_CALL = 3  # [chain step / Bernoulli loss, unused-or-loss, jitter]
 _EPS_T = 1e-9       # tolerance on schedule comparisons (sums of float time steps)
@@ -84,6 +85,9 @@ class ChannelParams:
                                      "further than this from its own estimate")
     event_max_silence_s: float = param(30.0, "s", "design choice (half of peers.silence_s)",
                                        "event: report at least this often")
+    slot_reuse: str = param("handover", "-", "issue 24 (docs/schemes.md, slot handover)",
+                            'poll / event: "handover" (a vehicle that reported since its last own slot '
+                            'hands its next slot to the vehicle half a cycle on) or "off" (own slots only)')
 
     def __post_init__(self) -> None:
         for name in ("loss_prob", "burst_length", "delay_s", "jitter_s", "range_m", "min_interval_s"):
@@ -118,6 +122,8 @@ class ChannelParams:
                              f"(at most {0.45 * C_POS_WRAP:.0f} m; or report_layout = \"wide\")")
         if self.mac not in MACS:
             raise ValueError(f"mac must be one of {list(MACS)}, got {self.mac!r}")
+        if self.slot_reuse not in SLOT_REUSE:
+            raise ValueError(f"slot_reuse must be one of {list(SLOT_REUSE)}, got {self.slot_reuse!r}")
         if self.per_model not in ("ber", "threshold"):
             raise ValueError(f'per_model must be "ber" or "threshold", got {self.per_model!r}')
         for name in ("sound_speed_mps", "interference_range_m", "spreading_k", "wind_mps", "shipping",

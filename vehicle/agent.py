@@ -253,6 +253,7 @@ class VehicleAgent:
         if dec["sender"] != sender:
             self._count("rx_forged")
             return
+        self.mac.on_report(t, sender, dec["t"])      # slot reuse: a heard report may release a slot
         seq = acoustic_payload.unwrap_seq(dec["seq_mod"], self.peer_seq.get(sender), dec["seq_wrap"])
         state, cov = acoustic_payload.peer_state_cov(dec)
         if not self.peers.receive(peer=sender, seq=seq, t_source=dec["t"], state=state, cov=cov, t_now=t,
@@ -445,6 +446,7 @@ class VehicleAgent:
             self._count("rx_poll")
             self.mac.on_poll(t, m.sender, m.poll)
             return
+        self.mac.on_report(t, m.sender, m.t)
         state, cov, intent = _estimate_values(m)
         if not self.peers.receive(peer=m.sender, seq=m.seq, t_source=m.t, state=state, cov=cov, t_now=t,
                                   intent=intent):

@@ -41,9 +41,17 @@ Schemes (``[channel] mac``), after the chapter's sec. 7.1 (c) (i)-(iii):
     G ~ 0.9 and lose most frames to collisions; slots make the comparison with ``tdma`` one of
     message counts alone).
 
+Slot reuse (``[channel] slot_reuse``, ``poll`` and ``event`` only; issue 24): with ``"handover"``
+(the default) a vehicle that sent a report since its previous own slot start leaves its next own
+slot silent, and that slot goes to one fixed beneficiary, the vehicle half a cycle further on
+(:class:`SlotHandover`), which may use it only if it heard such a report. The owner knows what it
+sent; the beneficiary's knowledge is a subset of it (a frame heard was sent), so owner and
+beneficiary never both transmit in a slot, whatever was lost; no third vehicle ever may.
+``"off"``: every slot is its owner's alone (the previous milestone, bit for bit).
+
 Parameters live in ``[channel]`` (:class:`comms.channel.ChannelParams`): ``mac``,
 ``tdma_guard_s``, ``tdma_max_range_m``, ``sound_speed_mps``, ``poll_sigma_m``,
-``event_threshold_m``, ``event_max_silence_s``.
+``event_threshold_m``, ``event_max_silence_s``, ``slot_reuse``.
 """
 from __future__ import annotations
 
@@ -133,6 +141,57 @@ class TdmaSchedule:
             raise ValueError(f"TDMA slot ({self.slot_s} s) shorter than the sample period T ({self.T} s)")
 
 
+class SlotHandover:
+    """Who may use which TDMA slot under ``slot_reuse = "handover"`` (pure, integer bookkeeping).
+
+    Slot ``j`` (start ``j * slot_s``) belongs to ``ids[j mod N]``; cycle ``m = j // N``. Vehicle
+    ``A`` *releases* its own slot of cycle ``m + 1`` iff it sent a report in
+    ``[start_A(m), start_A(m + 1))``; a released slot may be used by ``A``'s beneficiary alone,
+    the vehicle ``N // 2`` places further in the id order (a rotation: each vehicle is the
+    beneficiary of exactly one other), and only if it received such a report. ``A`` never
+    transmits in a released slot. Collision-free by construction: the beneficiary's evidence is a
+    frame that was sent, so it can never act on a release the owner did not make."""
+
+    def __init__(self, schedule: TdmaSchedule) -> None:
+        self.own = schedule
+        n = len(schedule.ids)
+        self.active = n >= 2
+        b = (schedule.index - n // 2) % n          # the benefactor: whose released slot we may use
+        self.benefactor_id = schedule.ids[b]
+        self.lender = TdmaSchedule(schedule.ids, self.benefactor_id, schedule.slot_s, schedule.T)
+        self.released = -1       # cycle of the own slot this vehicle has released (silent in it)
+        self.granted = -1        # cycle of the benefactor's slot this vehicle may use
+
+    @staticmethod
+    def _release_cycle(sch: TdmaSchedule, t_send: float) -> int:
+        """The cycle whose own slot a report sent at ``t_send`` releases: ``m + 1`` for a send in
+        ``[start(m), start(m + 1))``. Sends happen within ``T`` after some slot start, so the send
+        time is first rounded to the nearest slot start (robust to a quantized decoded time)."""
+        j = round(t_send / sch.slot_s)
+        return math.floor((j - sch.index) / len(sch.ids)) + 1
+
+    def cycle(self, sch: TdmaSchedule, t: float) -> int:
+        eps = _EPS_T * max(1.0, abs(t))
+        return math.floor((t - sch.index * sch.slot_s + eps) / sch.cycle_s)
+
+    def sent_report(self, t: float) -> None:
+        if self.active:
+            self.released = max(self.released, self._release_cycle(self.own, t))
+
+    def heard_report(self, sender: int, t_source: float) -> None:
+        if self.active and sender == self.benefactor_id and math.isfinite(t_source):
+            self.granted = max(self.granted, self._release_cycle(self.lender, t_source))
+
+    def own_slot_free(self, t: float) -> bool:
+        """At an own opportunity: the slot is not released (the owner may transmit)."""
+        return not (self.active and self.cycle(self.own, t) == self.released)
+
+    def borrowed(self, t: float) -> bool:
+        """The sample at ``t`` opens the benefactor's slot, and that slot was handed to us."""
+        return (self.active and self.lender.opportunity(t)
+                and self.cycle(self.lender, t) == self.granted)
+
+
 class Mac:
     """Base: counts what was asked for. ``want_send`` is called once per sample."""
 
@@ -154,10 +213,31 @@ class Mac:
     def on_poll(self, t: float, requester: int, target: int) -> None:
         """A poll request was delivered to this vehicle (any MAC may hear one; only ``poll`` acts)."""
 
+    def on_report(self, t: float, sender: int, t_source: float) -> None:
+        """A report of ``sender``, sent at ``t_source`` (its decoded send time), was received here
+        (slot reuse acts on it; the other MACs ignore it)."""
+
     def _emit(self, t: float, send: Send) -> Send:
         self.sent[send.kind] += 1
         if send.kind == "report":
             self.last_report = float(t)
+            if self.handover is not None:
+                self.handover.sent_report(t)
+        return send
+
+    handover: SlotHandover | None = None
+    borrowed = 0                 # frames sent in a slot handed over by its owner
+
+    def _slot_open(self, t: float) -> bool:
+        """A slotted MAC with optional handover: may this vehicle transmit at ``t``? (Counts a
+        borrowed slot's use in :meth:`_borrow` only when a frame actually goes out.)"""
+        if self.schedule.opportunity(t):
+            return self.handover is None or self.handover.own_slot_free(t)
+        return self.handover is not None and self.handover.borrowed(t)
+
+    def _note_borrow(self, t: float, send: Send | None) -> Send | None:
+        if send is not None and self.handover is not None and not self.schedule.opportunity(t):
+            self.borrowed += 1
         return send
 
 
@@ -200,11 +280,13 @@ class PollMac(Mac):
 
     name = "poll"
 
-    def __init__(self, schedule: TdmaSchedule, own_id: int, sigma_threshold_m: float) -> None:
+    def __init__(self, schedule: TdmaSchedule, own_id: int, sigma_threshold_m: float,
+                 handover: bool = False) -> None:
         super().__init__()
         if not (sigma_threshold_m > 0):
             raise ValueError(f"poll_sigma_m must be > 0, got {sigma_threshold_m!r}")
         self.schedule = schedule
+        self.handover = SlotHandover(schedule) if handover else None
         self.own_id = int(own_id)
         self.threshold = float(sigma_threshold_m)
         self.requested_by: set[int] = set()      # peers that asked since the last own report
@@ -215,9 +297,19 @@ class PollMac(Mac):
         if target == self.own_id and requester != self.own_id:
             self.requested_by.add(int(requester))
 
+    def opportunity(self, t: float) -> bool:
+        return self._slot_open(t)
+
+    def on_report(self, t: float, sender: int, t_source: float) -> None:
+        if self.handover is not None:
+            self.handover.heard_report(sender, t_source)
+
     def want_send(self, t: float, inputs: MacInputs) -> Send | None:
-        if not self.schedule.opportunity(t):
+        if not self._slot_open(t):
             return None
+        return self._note_borrow(t, self._decide(t, inputs))
+
+    def _decide(self, t: float, inputs: MacInputs) -> Send | None:
         if self.requested_by:
             self.requested_by.clear()
             return self._emit(t, Send("report"))
@@ -235,20 +327,32 @@ class EventMac(Mac):
 
     name = "event"
 
-    def __init__(self, schedule: TdmaSchedule, threshold_m: float, max_silence_s: float) -> None:
+    def __init__(self, schedule: TdmaSchedule, threshold_m: float, max_silence_s: float,
+                 handover: bool = False) -> None:
         super().__init__()
         if not (threshold_m > 0):
             raise ValueError(f"event_threshold_m must be > 0, got {threshold_m!r}")
         if not (max_silence_s > 0):
             raise ValueError(f"event_max_silence_s must be > 0, got {max_silence_s!r}")
         self.schedule = schedule
+        self.handover = SlotHandover(schedule) if handover else None
         self.threshold = float(threshold_m)
         self.max_silence = float(max_silence_s)
         self.triggers: Counter[str] = Counter()  # why each report went out: first / drift / silence
 
+    def opportunity(self, t: float) -> bool:
+        return self._slot_open(t)
+
+    def on_report(self, t: float, sender: int, t_source: float) -> None:
+        if self.handover is not None:
+            self.handover.heard_report(sender, t_source)
+
     def want_send(self, t: float, inputs: MacInputs) -> Send | None:
-        if not self.schedule.opportunity(t):
+        if not self._slot_open(t):
             return None
+        return self._note_borrow(t, self._decide(t, inputs))
+
+    def _decide(self, t: float, inputs: MacInputs) -> Send | None:
         if self.last_report is None:
             why = "first"
         elif t - self.last_report >= self.max_silence - _EPS_T * max(1.0, abs(t)):
@@ -279,9 +383,10 @@ def make_mac(channel, ids: Sequence[int], own_id: int, T: float, report_airtime_
     schedule.check(channel.tdma_guard_s)
     if kind == "tdma":
         return TdmaMac(schedule)
+    handover = channel.slot_reuse == "handover"
     if kind == "poll":
-        return PollMac(schedule, own_id, channel.poll_sigma_m)
-    return EventMac(schedule, channel.event_threshold_m, channel.event_max_silence_s)
+        return PollMac(schedule, own_id, channel.poll_sigma_m, handover)
+    return EventMac(schedule, channel.event_threshold_m, channel.event_max_silence_s, handover)
 
 
 def broadcast_start_s(channel, rng) -> float:
