@@ -11,7 +11,7 @@ Format (every section optional except ``[[vehicles]]``; unknown keys are errors)
                  kind = "modem_outage": vehicle, direction = "tx" | "rx" | "both", start_s, duration_s
                  kind = "partition": groups = [[0, 1], [2, 3]], start_s, duration_s
     [clock] [world] [plant] [measurement_noise] [process_noise] [estimator] [control]
-    [guidance] [peers] [channel] [logging] [zenoh]    -> the parameter dataclasses, see SECTIONS
+    [guidance] [escape] [peers] [channel] [logging] [zenoh]    -> the parameter dataclasses, see SECTIONS
 
 Errors are :class:`config.schema.ConfigError`, one line: ``FILE: KEY: problem``. Every cross-field
 rule is checked when a :class:`Scenario` is built (:meth:`Scenario.check`), so a scenario that
@@ -37,6 +37,7 @@ from config.schema import ConfigError, build, dump_toml, resolve_dataclass
 from vehicle.control import ControllerGains
 from vehicle.dynamics import AUVParams
 from vehicle.estimation import UKFParams
+from vehicle.guidance.escape import EscapeParams
 from vehicle.guidance.params import GuidanceParams
 from vehicle.noise import MeasurementNoiseParams, ProcessNoiseParams
 from vehicle.peers import PeerParams
@@ -55,6 +56,7 @@ SECTIONS: dict[str, type] = {
     "estimator": UKFParams,
     "control": ControllerGains,
     "guidance": GuidanceParams,
+    "escape": EscapeParams,
     "peers": PeerParams,
     "channel": ChannelParams,
     "logging": LogParams,
@@ -211,6 +213,7 @@ class VehicleBlocks:
     peers: PeerParams
     channel: ChannelParams
     logging: LogParams
+    escape: EscapeParams = field(default_factory=EscapeParams)   # concave-trap escape (issue 24)
 
     @property
     def spec(self) -> VehicleSpec:
@@ -249,6 +252,7 @@ class Scenario:
     estimator: UKFParams = _block("estimator")
     control: ControllerGains = _block("control")
     guidance: GuidanceParams = _block("guidance")
+    escape: EscapeParams = _block("escape")
     peers: PeerParams = _block("peers")
     channel: ChannelParams = _block("channel")
     logging: LogParams = _block("logging")
@@ -290,7 +294,7 @@ class Scenario:
                              clock=self.clock, plant=self.plant, measurement_noise=self.measurement_noise,
                              process_noise=self.process_noise, estimator=self.estimator,
                              control=self.control, guidance=self.guidance, peers=self.peers,
-                             channel=self.channel, logging=self.logging)
+                             channel=self.channel, logging=self.logging, escape=self.escape)
 
     def for_world(self) -> WorldBlocks:
         return WorldBlocks(ids=tuple(self.ids), vehicles=self.vehicles, obstacles=self.obstacles,

@@ -4,7 +4,7 @@ decided once from the group's extent, kept with hysteresis, the same for every m
 Walls of 2, 3 and 5 overlapping circles, of overlapping rectangles and a mixed circle + ellipse
 wall, square to the way-point, each from 10 starts: with the rotor every start reaches the
 way-point (the per-obstacle rule of eq. 28 stalled the starts that meet a junction). A U-shaped
-pocket open towards the vehicle stays a trap (reported, xfail strict).
+pocket open towards the vehicle is a trap for the field alone; the escape layer frees it.
 """
 from __future__ import annotations
 
@@ -142,15 +142,20 @@ def test_separate_obstacles_are_separate_groups():
     assert len(set(obstacle_groups(pack_obstacles(near), 40.0).tolist())) == 2
 
 
-@pytest.mark.xfail(strict=True, reason="open: a concave pocket (U open towards the vehicle) is still "
-                                       "a trap; the rotor removes the minimum of a convex union only")
-def test_u_pocket_is_still_a_trap():
+@pytest.mark.slow
+def test_u_pocket_traps_the_field_alone_and_the_escape_layer_frees_it():
+    """The U open towards the vehicle (the rotor removes the minimum of a convex union only) was a
+    strict xfail; the escape layer (vehicle/guidance/escape.py) frees both starts. The 10-start
+    sweeps of this and five more pockets are in tests/test_escape.py."""
+    from vehicle.guidance.escape import EscapeParams
     bottom = Rectangle((0.0, 0.0), 5.0, 45.0)
     arms = [Rectangle((-40.0, 40.0), 40.0, 5.0), Rectangle((-40.0, -40.0), 40.0, 5.0)]
-    _, _, traj = simulate_fleets(np.array([[[-40.0, 2.0]], [[-150.0, 2.0]]]), P, IdealPointParams(), 4000,
-                                 waypoint=WP, obstacles=[bottom, *arms], record_every=10)
-    d_wp = np.linalg.norm(traj[:, :, 0] - WP, axis=-1)
-    assert np.all(d_wp.min(axis=0) < 5.0)
+    for escape, arrives in ((None, False), (EscapeParams(), True)):
+        _, _, traj = simulate_fleets(np.array([[[-40.0, 2.0]], [[-150.0, 2.0]]]), P, IdealPointParams(), 4000,
+                                     waypoint=WP, obstacles=[bottom, *arms], record_every=10, escape=escape)
+        d_wp = np.linalg.norm(traj[:, :, 0] - WP, axis=-1)
+        assert np.all(d_wp.min(axis=0) < 5.0) == arrives
+        assert np.any(d_wp.min(axis=0) < 5.0) == arrives
 
 
 def test_support_half_widths_and_gaps_match_the_boundary():

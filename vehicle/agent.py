@@ -46,6 +46,7 @@ from vehicle import state as S
 from vehicle.control import ControllerState, autopilot
 from vehicle.estimation import SPUKF
 from vehicle.guidance.conditioning import condition
+from vehicle.guidance.escape import EscapeState, escape_one
 from vehicle.guidance.field import total_force
 from vehicle.integrator import rk4_step
 from vehicle.noise import GaussMarkovBank, ProcessNoise
@@ -167,6 +168,8 @@ class VehicleAgent:
         self.ctrl = ControllerState()
         self.cmd = None
         self.rotor_state = None  # the guidance rotor's circulation sides (hysteresis), state in/out
+        self.escape_state: EscapeState | None = None   # the escape layer's mode and progress record
+        self.escape_samples = 0
         self.u_act = np.zeros(S.N_INPUTS)
         self.obstacles: list = []
         self.waypoint = np.asarray(scenario.mission.waypoint, float)
@@ -316,6 +319,9 @@ class VehicleAgent:
         f, parts = total_force(pos, vel, self.waypoint, self.obstacles, self.peers.positions(),
                                self.sc.guidance, rotor_state=self.rotor_state)
         self.rotor_state = parts.rotor_state
+        f, self.escape_state = escape_one(self.escape_state, t, pos, vel, f, self.waypoint, self.obstacles,
+                                          self.sc.escape)    # concave-trap escape: inert unless stalled
+        self.escape_samples += int(self.escape_state.mode[0])     # samples spent wall-following
         cmd = condition(f, xh[S.U], xh[S.PSI], xh[S.R], self.sc.guidance)
         self.cmd = cmd  # type: ignore[assignment]  # this sample's command (for an intent block)
         u_act, self.ctrl = autopilot(xh, cmd, self.depth_c, self.ctrl, self.sc.control, self.plant)
@@ -472,4 +478,5 @@ class VehicleAgent:
         self.log("end", t=self.t, x=self.x, counts=self.counts, **extra,
                  ukf_counts=dict(getattr(self.ukf, "counts", {})),
                  peers_dropped=self.peers.dropped, mac=self.mac.name, mac_sent=dict(self.mac.sent),
-                 mac_triggers=dict(getattr(self.mac, "triggers", {})))
+                 mac_triggers=dict(getattr(self.mac, "triggers", {})),
+                 mac_borrowed=self.mac.borrowed, escape_follow_s=self.escape_samples * self.T)

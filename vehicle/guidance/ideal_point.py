@@ -83,8 +83,11 @@ def _peer_index(n: int) -> np.ndarray:
 
 
 def simulate_fleets(positions, guidance, point: IdealPointParams, steps: int, waypoint=None,
-                    obstacles=(), record_every: int = 0, velocities=None):
+                    obstacles=(), record_every: int = 0, velocities=None, escape=None):
     """Fleets of ideal points, each member steered by total_force with the others as peers.
+
+    ``escape``: an :class:`vehicle.guidance.escape.EscapeParams` puts the concave-trap escape layer
+    between the field and the point (as the agent does before the conditioning); None: the field alone.
 
     positions (R, n, 2): R independent fleets of n points, all simulated as one batch (peers are
     known exactly). Returns (final positions (R, n, 2), final velocities (R, n, 2), trajectory
@@ -104,12 +107,20 @@ def simulate_fleets(positions, guidance, point: IdealPointParams, steps: int, wa
         state = IdealPointState(x=state.x, v=np.asarray(velocities, float).reshape(-1, 2).copy(), a=state.a)
 
     rotor = [None]  # the rotor's hysteresis state, carried from sample to sample
+    if escape is not None:
+        from vehicle.guidance.escape import EscapeState
+        from vehicle.guidance.escape import escape as escape_layer
+        esc = [EscapeState.fresh(R * n)]
+    k = [0]
 
     def force(x, v):
         xf = x.reshape(R, n, 2)
         peers = xf[:, idx, :].reshape(R * n, n - 1, 2)
         f, parts = total_force_batch(x, v, waypoint, packed, peers, guidance, rotor_state=rotor[0])
         rotor[0] = parts.rotor_state
+        if escape is not None:
+            f, esc[0] = escape_layer(esc[0], k[0] * point.dt, x, v, f, waypoint, packed, escape)
+        k[0] += 1
         return f
 
     final, traj = simulate(state, force, point, steps, record_every)
