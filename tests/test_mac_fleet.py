@@ -97,3 +97,25 @@ def test_sim1_holds_its_formation_over_fsk80_with_tdma_and_intent(tmp_path):
     assert m["n_alive_end"] == 4 and m["collisions"] == 0
     assert m["messages_delivered"] == m["messages_sent"] > 0
     assert m["formation_error_final"] < 0.15 and m["success"]
+
+
+@pytest.mark.parametrize("mac", ["event", pytest.param("poll", marks=pytest.mark.slow)])
+def test_slot_handover_fleet_reuses_slots_without_collisions(short_sim1, tmp_path, mac):
+    """slot_reuse = "handover" (the default) over fsk80: some frames go out in a slot handed over by
+    its owner, every frame lies in its owner's or the owner's beneficiary's slot, and no frame is
+    lost to a collision or to half-duplex (the physical medium decides)."""
+    logs = _run(short_sim1, tmp_path, t_max=60.0, mac=mac, event_threshold_m=1.0)
+    slot = 8 * 15 / 80 + 300 / 1500 + 0.3            # compact 15-byte report: 2.0 s slot, 8 s cycle
+    ids = sorted(logs)
+    borrowed = 0
+    for vid, log in logs.items():
+        for r in _kind(log, "tx"):
+            j = int((r["t"] + 1e-9) // slot)            # the slot the frame starts in
+            owner = ids[j % 4]
+            assert vid in (owner, ids[(ids.index(owner) + 2) % 4]), (vid, r["t"])
+            borrowed += vid != owner
+        reasons = {r["reason"] for r in _kind(log, "rx")}
+        assert not reasons & {"collision", "half_duplex"}, reasons
+        end = _kind(log, "end")[-1]
+        assert end["mac"] == mac
+    assert borrowed > 0 and borrowed == sum(_kind(log, "end")[-1]["mac_borrowed"] for log in logs.values())
