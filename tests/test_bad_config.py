@@ -22,6 +22,9 @@ CASES = {
     "unknown_section": (SIM1 + "\n[gudiance]\nf = 3.0\n", "gudiance", "guidance"),
     "not_toml": ("[run\nname=", "", "TOML"),
     "bad_channel": (SIM1 + "\n[channel]\nloss_prob = 1.5\n", "channel", "loss_prob"),
+    "bad_slot_reuse": (SIM1 + '\n[channel]\nslot_reuse = "greedy"\n', "channel", "slot_reuse"),
+    "bad_escape_mode": (SIM1 + '\n[escape]\nmode = "bug2"\n', "escape", "mode"),
+    "bad_escape_stall": (SIM1 + "\n[escape]\nstall_s = 0.0\n", "escape", "stall_s"),
 }
 
 

@@ -24,8 +24,9 @@ Decisions (eqs. 28-29, SEED-NOTES; issue 11):
   radius, so that obstacles entering or leaving sonar range keep the sides of the others; when two
   groups merge, the side of the nearest member that has one wins.
 Magnitude eq. 26, a_r = A_r/d^2 exp(A_r/d), saturated like the obstacle term. A_r = 0 turns it off.
-Concave pockets (a U open towards the vehicle) remain traps: the rotor removes the minimum in front
-of a convex union, not inside a pocket (docs/guidance.md).
+Concave pockets (a U open towards the vehicle) remain traps for the field: the rotor removes the
+minimum in front of a convex union, not inside a pocket; the escape layer after the law
+(vehicle/guidance/escape.py) frees them (docs/guidance.md, "Concave pockets").
 """
 from __future__ import annotations
 
