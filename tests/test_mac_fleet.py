@@ -99,7 +99,8 @@ def test_sim1_holds_its_formation_over_fsk80_with_tdma_and_intent(tmp_path):
     assert m["formation_error_final"] < 0.15 and m["success"]
 
 
-@pytest.mark.parametrize("mac", ["event", pytest.param("poll", marks=pytest.mark.slow)])
+@pytest.mark.slow
+@pytest.mark.parametrize("mac", ["event", "poll"])
 def test_slot_handover_fleet_reuses_slots_without_collisions(short_sim1, tmp_path, mac):
     """slot_reuse = "handover" (the default) over fsk80: some frames go out in a slot handed over by
     its owner, every frame lies in its owner's or the owner's beneficiary's slot, and no frame is
