@@ -13,7 +13,7 @@ Format (every section optional except ``[[vehicles]]``; unknown keys are errors)
                  kind = "modem_outage": vehicle, direction = "tx" | "rx" | "both", start_s, duration_s
                  kind = "partition": groups = [[0, 1], [2, 3]], start_s, duration_s
     [clock] [world] [plant] [measurement_noise] [process_noise] [estimator] [control]
-    [guidance] [peers] [channel] [logging] [zenoh] [sonar] [tracking]  -> the parameter dataclasses, see SECTIONS
+    [guidance] [escape] [peers] [channel] [logging] [zenoh] [sonar] [tracking]  -> the parameter dataclasses, see SECTIONS
 
 Errors are :class:`config.schema.ConfigError`, one line: ``FILE: KEY: problem``. Every cross-field
 rule is checked when a :class:`Scenario` is built (:meth:`Scenario.check`), so a scenario that
@@ -40,6 +40,7 @@ from config.schema import ConfigError, build, dump_toml, resolve_dataclass
 from vehicle.control import ControllerGains
 from vehicle.dynamics import AUVParams
 from vehicle.estimation import UKFParams
+from vehicle.guidance.escape import EscapeParams
 from vehicle.guidance.params import GuidanceParams
 from vehicle.noise import MeasurementNoiseParams, ProcessNoiseParams
 from vehicle.peers import PeerParams
@@ -59,6 +60,7 @@ SECTIONS: dict[str, type] = {
     "estimator": UKFParams,
     "control": ControllerGains,
     "guidance": GuidanceParams,
+    "escape": EscapeParams,
     "peers": PeerParams,
     "channel": ChannelParams,
     "logging": LogParams,
@@ -219,6 +221,7 @@ class VehicleBlocks:
     logging: LogParams
     sonar: SonarParams
     tracking: TrackerParams
+    escape: EscapeParams = field(default_factory=EscapeParams)   # concave-trap escape (issue 24)
 
     @property
     def spec(self) -> VehicleSpec:
@@ -259,6 +262,7 @@ class Scenario:
     estimator: UKFParams = _block("estimator")
     control: ControllerGains = _block("control")
     guidance: GuidanceParams = _block("guidance")
+    escape: EscapeParams = _block("escape")
     peers: PeerParams = _block("peers")
     channel: ChannelParams = _block("channel")
     logging: LogParams = _block("logging")
@@ -303,7 +307,7 @@ class Scenario:
                              process_noise=self.process_noise, estimator=self.estimator,
                              control=self.control, guidance=self.guidance, peers=self.peers,
                              channel=self.channel, logging=self.logging, sonar=self.sonar,
-                             tracking=self.tracking)
+                             tracking=self.tracking, escape=self.escape)
 
     def for_world(self) -> WorldBlocks:
         return WorldBlocks(ids=tuple(self.ids), vehicles=self.vehicles, obstacles=self.obstacles,

@@ -47,6 +47,7 @@ from vehicle import state as S
 from vehicle.control import ControllerState, autopilot
 from vehicle.estimation import SPUKF
 from vehicle.guidance.conditioning import condition
+from vehicle.guidance.escape import EscapeState, escape_one
 from vehicle.guidance.field import total_force
 from vehicle.integrator import rk4_step
 from vehicle.noise import GaussMarkovBank, ProcessNoise
@@ -169,6 +170,8 @@ class VehicleAgent:
         self.ctrl = ControllerState()
         self.cmd = None
         self.rotor_state = None  # the guidance rotor's circulation sides (hysteresis), state in/out
+        self.escape_state: EscapeState | None = None   # the escape layer's mode and progress record
+        self.escape_samples = 0
         self.u_act = np.zeros(S.N_INPUTS)
         self.obstacles: list = []
         sonar = getattr(scenario, "sonar", None)
@@ -279,6 +282,7 @@ class VehicleAgent:
         if dec["sender"] != sender:
             self._count("rx_forged")
             return
+        self.mac.on_report(t, sender, dec["t"])      # slot reuse: a heard report may release a slot
         seq = acoustic_payload.unwrap_seq(dec["seq_mod"], self.peer_seq.get(sender), dec["seq_wrap"])
         state, cov = acoustic_payload.peer_state_cov(dec)
         if not self.peers.receive(peer=sender, seq=seq, t_source=dec["t"], state=state, cov=cov, t_now=t,
@@ -350,6 +354,9 @@ class VehicleAgent:
                                peer_pos if near is None else peer_pos[near],
                                self.sc.guidance, rotor_state=self.rotor_state)
         self.rotor_state = parts.rotor_state
+        f, self.escape_state = escape_one(self.escape_state, t, pos, vel, f, self.waypoint, self.obstacles,
+                                          self.sc.escape)    # concave-trap escape: inert unless stalled
+        self.escape_samples += int(self.escape_state.mode[0])     # samples spent wall-following
         cmd = condition(f, xh[S.U], xh[S.PSI], xh[S.R], self.sc.guidance)
         self.cmd = cmd  # type: ignore[assignment]  # this sample's command (for an intent block)
         u_act, self.ctrl = autopilot(xh, cmd, self.depth_c, self.ctrl, self.sc.control, self.plant)
@@ -494,6 +501,7 @@ class VehicleAgent:
             self._count("rx_poll")
             self.mac.on_poll(t, m.sender, m.poll)
             return
+        self.mac.on_report(t, m.sender, m.t)
         R = self.sc.peers.interaction_radius_m
         if R > 0.0 and math.hypot(m.pos[0] - self.ukf.x[S.X], m.pos[1] - self.ukf.x[S.Y]) > R:
             # locality (peers.interaction_radius_m): a peer reporting from beyond the radius is left
@@ -530,4 +538,5 @@ class VehicleAgent:
         self.log("end", t=self.t, x=self.x, counts=self.counts, **extra,
                  ukf_counts=dict(getattr(self.ukf, "counts", {})),
                  peers_dropped=self.peers.dropped, mac=self.mac.name, mac_sent=dict(self.mac.sent),
-                 mac_triggers=dict(getattr(self.mac, "triggers", {})))
+                 mac_triggers=dict(getattr(self.mac, "triggers", {})),
+                 mac_borrowed=self.mac.borrowed, escape_follow_s=self.escape_samples * self.T)
