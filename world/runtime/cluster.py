@@ -30,7 +30,7 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
-from world.runtime.sweep import Outcome, RunTask, failed_outcome, pack_folder, run_task
+from world.runtime.sweep.task import Outcome, RunTask, failed_outcome, pack_folder, run_task
 
 TOKEN_FILE = ".sweep-token"
 
