@@ -279,15 +279,26 @@ def test_intervals():
 
 
 @pytest.mark.unit
-def test_shipped_experiments_are_valid():
+def test_shipped_experiments_are_valid(capsys):
     ld = load_experiment(EXPERIMENTS / "loss_delay.toml")
     assert ld.info.mode == "processes" and ld.info.seeds == tuple(range(1, 21))     # 20 seeds per cell
     assert ld.grid.axes() == {"loss_prob": (0.0, 0.3, 0.6, 0.9), "delay_s": (0.0, 2.0, 8.0)}
     assert len(plan(ld)) == 240
     smoke = plan(load_experiment(EXPERIMENTS / "smoke.toml"))
     assert len(smoke) == 2 and all(s.scenario.world.t_max_s <= 60 for s in smoke)
-    # every shipped experiment plans (its scenarios load and pass every cross-field rule)
-    sizes = {p.stem: len(plan(load_experiment(p))) for p in sorted(EXPERIMENTS.glob("*.toml"))}
+    # every shipped experiment dry-runs clean (`auvfleet sweep --dry-run`: exit 0, every run's
+    # scenario loads and passes every cross-field rule, one line per run, nothing started)
+    from world.runtime.cli import main
+    sizes = {}
+    for p in sorted(EXPERIMENTS.glob("*.toml")):
+        capsys.readouterr()
+        assert main(["sweep", str(p), "--dry-run", "--out", "/nonexistent/never-written"]) == 0, p
+        out, err = capsys.readouterr()
+        head, *runs = out.strip().splitlines()
+        n = int(head.split(": ", 1)[1].split(" runs ", 1)[0])
+        assert "none started" in head and err == "" and len([r for r in runs if r.startswith("  runs/")]) == n
+        sizes[p.stem] = n
+    assert set(sizes) == {p.stem for p in EXPERIMENTS.glob("*.toml")} and len(sizes) >= 6
     assert sizes["comms_schemes"] == 160 and sizes["comms_layout"] == 120 and sizes["event_threshold"] == 80
     cs = plan(load_experiment(EXPERIMENTS / "comms_schemes.toml"))
     assert {s.scenario.channel.report_layout for s in cs} == {"compact"}

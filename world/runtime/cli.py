@@ -3,7 +3,7 @@
   auvfleet run SCENARIO [--seed N] [--out DIR] [--inprocess] [--no-report] [--quiet] [--live [--port P]]
   auvfleet report RUN_DIR
   auvfleet view RUN_DIR [--out FILE.html] [--mp4 FILE] [--gif FILE] [--dt S]
-  auvfleet sweep EXPERIMENT [--jobs N | --cluster local:N|tcp://HOST:PORT] [--runner processes|inprocess]
+  auvfleet sweep EXPERIMENT [--dry-run] [--jobs N | --cluster local:N|tcp://HOST:PORT] [--runner processes|inprocess]
                  [--seeds N] [--ship] [--out DIR]
   auvfleet compare SWEEP_DIR --baseline KEY=VALUE [--baseline KEY=VALUE ...] [--metric M ...]
   auvfleet validate SCENARIO
@@ -144,7 +144,9 @@ def cmd_report(args) -> int:
 
 def cmd_sweep(args) -> int:
     from world.runtime.cluster import ClusterUnavailable, parse_cluster
-    from world.runtime.sweep import SweepBusy, run_sweep
+    from world.runtime.sweep import SweepBusy, dry_run, run_sweep
+    if args.dry_run:
+        return dry_run(Path(args.experiment), runner=args.runner, seeds=args.seeds)
     try:
         if args.cluster is not None:
             parse_cluster(args.cluster)
@@ -229,6 +231,8 @@ def main(argv: list[str] | None = None) -> int:
                    help="with --cluster: ship every run folder back to this machine even if the "
                         "workers can see the sweep folder")
     p.add_argument("--out", default=None, help="sweep folder")
+    p.add_argument("--dry-run", action="store_true",
+                   help="plan and check every run, print the plan, start none (a bad experiment: exit 2)")
     p.set_defaults(fn=cmd_sweep)
     p = sub.add_parser("compare", help="paired differences of a sweep's cells against a baseline cell")
     p.add_argument("sweep_dir")

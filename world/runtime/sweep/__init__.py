@@ -52,7 +52,7 @@ no import cycle; tests/test_sweep_package.py checks both):
 
 Every public name is re-exported here (``from world.runtime.sweep import run_sweep, plan, ...``).
 """
-from world.runtime.sweep.driver import run_sweep, write_outputs
+from world.runtime.sweep.driver import dry_run, run_sweep, write_outputs
 from world.runtime.sweep.executors import LocalExecutor
 from world.runtime.sweep.experiment import (
     GRID_KEYS,
@@ -65,7 +65,16 @@ from world.runtime.sweep.experiment import (
 )
 from world.runtime.sweep.folders import TMP, SweepBusy, finalize, finished_result
 from world.runtime.sweep.folders import _lock as _lock  # noqa: F401  (tests)
-from world.runtime.sweep.plan import RunSpec, grid_points, plan, run_key, scenario_from_text, slug_of
+from world.runtime.sweep.plan import (
+    RunSpec,
+    apply_changes,
+    describe_plan,
+    grid_points,
+    plan,
+    run_key,
+    scenario_from_text,
+    slug_of,
+)
 from world.runtime.sweep.plots import summary_plots
 from world.runtime.sweep.progress import SweepProgress
 from world.runtime.sweep.results import NONDETERMINISTIC, RunResult, result_rows, timing_rows, write_csv
@@ -96,7 +105,7 @@ __all__ = [
     "BINARY_METRICS", "BOUNDED_METRICS", "GRID_KEYS", "MODES", "NONDETERMINISTIC", "RUNNERS", "SLUG_NAMES",
     "SUMMARY_METRICS", "TMP", "Experiment", "ExperimentInfo", "GridSpec", "LocalExecutor", "Outcome",
     "RunResult", "RunSpec", "RunTask", "Runner", "SweepBusy", "SweepProgress", "SweepStopped",
-    "failed_outcome", "finalize", "finished_result", "grid_points", "interval", "load_experiment",
+    "apply_changes", "describe_plan", "dry_run", "failed_outcome", "finalize", "finished_result", "grid_points", "interval", "load_experiment",
     "pack_folder", "plan", "result_rows", "run_here", "run_key", "run_processes", "run_sweep", "run_task",
     "scenario_from_text", "slug_of", "summarize", "summary_plots", "task_of", "timing_rows",
     "unpack_folder", "write_csv", "write_outputs", "write_sweep_json",

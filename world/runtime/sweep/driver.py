@@ -15,7 +15,7 @@ from config.schema import ConfigError
 from world.runtime.sweep.executors import LocalExecutor
 from world.runtime.sweep.experiment import Experiment, load_experiment
 from world.runtime.sweep.folders import TMP, _lock, finalize, finished_result
-from world.runtime.sweep.plan import RunSpec, plan
+from world.runtime.sweep.plan import RunSpec, describe_plan, plan
 from world.runtime.sweep.plots import summary_plots
 from world.runtime.sweep.progress import SweepProgress
 from world.runtime.sweep.results import RunResult, result_rows, timing_rows, write_csv
@@ -32,6 +32,25 @@ def write_outputs(out: Path, exp: Experiment, results: list[RunResult], plots: b
         if results:
             summary_plots(results, exp.grid.axes(), out / "figures", exp.info.name)
 
+
+
+def dry_run(experiment_path: str | Path, *, runner: str | None = None, seeds: int | None = None,
+            stream=None) -> int:
+    """``auvfleet sweep --dry-run``: load and plan the experiment (every run's scenario built and
+    checked), print the plan, start nothing. Returns 0; a bad experiment raises :class:`ConfigError`
+    (one line ``FILE: KEY: problem``; the CLI exits 2)."""
+    exp = load_experiment(experiment_path)
+    file = str(experiment_path)
+    if runner is not None and runner not in RUNNERS:
+        raise ConfigError(file, "runner", f"must be one of {list(RUNNERS)}, got {runner!r}")
+    if seeds is not None and (not isinstance(seeds, int) or isinstance(seeds, bool) or seeds < 1):
+        raise ConfigError(file, "seeds", f"must be an integer >= 1, got {seeds!r}")
+    specs = plan(exp)
+    if seeds is not None:
+        keep = set(exp.info.seeds[:seeds])
+        specs = [s for s in specs if s.seed in keep]
+    print(describe_plan(exp, specs, runner), file=stream or sys.stdout, flush=True)
+    return 0
 
 
 def run_sweep(experiment_path: str | Path, out: str | Path | None = None, jobs: int = 2, *,
