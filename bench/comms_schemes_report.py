@@ -5,8 +5,8 @@
 Reads every finished run folder of the sweep, writes ``SWEEP/results.csv`` (for ``auvfleet
 compare``) and, per cell (mac x modem x predictor):
 ``table.md`` (Markdown: runs, successes with the Wilson 95 % interval, final formation error,
-frames per vehicle-minute, peer error, NEES, collisions; mean and 95 % BCa bootstrap interval over
-seeds) and ``tradeoff.png``: final formation error against frames per vehicle-minute, each cell a
+frames per vehicle-minute, peer error, NEES, collisions; mean and 95 % interval over
+seeds, world.analysis.intervals) and ``tradeoff.png``: final formation error against frames per vehicle-minute, each cell a
 point with 95 % intervals on both axes (cells above 0.5 f as an arrow at the top), and with
 ``--curve runs/sweep-event_threshold`` the event MAC's threshold sweep as one dotted curve per modem.
 """
@@ -81,8 +81,8 @@ def cells(rows: list[dict]) -> dict[tuple, list[dict]]:
 
 
 def stat(rs, key, binary=False):
-    """Mean and 95 % interval over seeds: Wilson for rates, BCa bootstrap otherwise (every metric
-    here is >= 0, and a t-interval would reach below 0)."""
+    """Mean and 95 % interval over seeds: Wilson for rates, otherwise Hall's skewness-corrected t
+    within [0, inf) (every metric here is >= 0); world.analysis.intervals."""
     return interval([_f(r.get(key)) for r in rs], binary, bounded=not binary)
 
 

@@ -3,7 +3,7 @@
     python bench/sweep_table.py runs/sweep-comms_layout [--out docs/results/comms_layout/table.md]
 
 One row per grid cell of ``SWEEP/results.csv`` (its swept columns, as ``auvfleet compare`` reads them):
-completed runs, successes with the Wilson 95 % interval, and mean [95 % BCa bootstrap interval] over
+completed runs, successes with the Wilson 95 % interval, and mean [95 % interval, world.analysis.intervals] over
 seeds of the final formation error, frames per vehicle-minute, age of information and peer error.
 """
 from __future__ import annotations

@@ -8,11 +8,10 @@ import numpy as np
 import pytest
 
 from world.analysis.compare import (
-    bootstrap_interval,
     compare,
+    diff_interval,
     paired,
     seeds_needed,
-    t_interval,
     table,
     wilson,
 )
@@ -62,16 +61,21 @@ def test_wilson_matches_scipy():
 
 
 @pytest.mark.unit
-def test_t_and_bootstrap_intervals():
-    d = np.array([1.0, 2.0, 3.0, 4.0])
-    lo, hi = t_interval(d)
+def test_paired_difference_intervals():
+    d = np.array([1.0, 2.0, 3.0, 4.0])             # symmetric: Student t
+    lo, hi = diff_interval("peer_error_mean_m", d)
     assert (lo + hi) / 2 == pytest.approx(2.5) and hi - 2.5 == pytest.approx(3.182446305284263 * d.std(ddof=1) / 2)
-    g1, g2 = np.random.default_rng(1), np.random.default_rng(1)
     x = np.random.default_rng(3).lognormal(0, 1, 20)
-    a, b = bootstrap_interval(x, g1), bootstrap_interval(x, g2)
-    assert a == b and a[0] < x.mean() < a[1]                 # seeded: repeats exactly
-    assert bootstrap_interval(np.full(5, 0.3), g1) == (0.3, 0.3)
-    assert all(math.isnan(v) for v in bootstrap_interval(np.array([1.0]), g1))
+    a = diff_interval("aoi_mean_s", x)
+    assert a == diff_interval("aoi_mean_s", x) and a[0] < x.mean() < a[1]          # no randomness
+    assert a[1] - x.mean() > x.mean() - a[0]                                        # right skew: longer up
+    # a difference of a [0, 1] metric stays in [-1, 1]; all-equal differences of it get Wilson's width
+    lo, hi = diff_interval("delivered_ratio", np.array([0.9, -0.95, 0.99]))
+    assert lo == -1.0 and hi == 1.0                # the t interval reaches past both ends: clipped
+    lo, hi = diff_interval("delivered_ratio", np.zeros(10))
+    assert -1.0 < lo < 0.0 < hi < 1.0
+    assert diff_interval("formation_error_final", np.full(5, 0.3)) == pytest.approx((0.3, 0.3))
+    assert all(math.isnan(v) for v in diff_interval("aoi_mean_s", np.array([1.0])))
     assert seeds_needed(0.1, 0.1) == 8 and seeds_needed(0.0, 1.0) == math.inf
 
 
@@ -92,7 +96,7 @@ def test_compare_pairs_by_seed_against_the_baseline_cell(tmp_path):
     axes, rows = compare(d, ["loss_prob=0"])
     assert axes == ["loss_prob", "delay_s"]
     r = pick(rows, 0.5, 0.0, "formation_error_final")
-    assert r["pairs"] == 20 and r["method"] == "bootstrap"
+    assert r["pairs"] == 20 and r["method"] == "hall-t"
     assert r["diff"] == pytest.approx(0.1 + 0.01 * np.mean([(i % 3) - 1 for i in range(20)]))
     assert r["diff_lo"] < r["diff"] < r["diff_hi"] and r["diff_hi"] - r["diff_lo"] < 0.02   # pairing removes the spread
     # the baseline of (0.5, 2) is (0, 2): same delay kept; the seed-99 run has no pair
@@ -106,7 +110,7 @@ def test_compare_pairs_by_seed_against_the_baseline_cell(tmp_path):
     r3 = pick(rows2, 0.0, 2.0, "formation_error_final")
     assert r3["diff"] == pytest.approx(0.4)
     sep = pick(rows2, 0.0, 2.0, "min_separation_m")
-    assert sep["method"] == "t" and sep["diff"] == pytest.approx(-2.0) and sep["diff_lo"] == pytest.approx(-2.0)
+    assert sep["method"] == "hall-t" and sep["diff"] == pytest.approx(-2.0) and sep["diff_lo"] == pytest.approx(-2.0)
     text = table(axes, rows, markdown=True)
     assert text.count("\n") == 1 + 4 and "14/20 [" in text and "baseline" in text
     assert compare(d, ["loss_prob=0"])[1] == rows                                    # seeded: repeats

@@ -262,20 +262,27 @@ def test_runner_exception_is_a_failed_run_not_a_crash(tmp_path):
 
 @pytest.mark.unit
 def test_intervals():
+    # the summary's intervals are world.analysis.intervals' (coverage: tests/test_intervals.py)
     m, lo, hi, n = interval([1.0, 2.0, 3.0])
     assert (m, n) == (2.0, 3) and hi - m == pytest.approx(4.302652729911275 * 1.0 / math.sqrt(3))
     m, lo, hi, n = interval([1, 1, 0, 1], binary=True)
     assert m == 0.75 and 0.0 < lo < 0.75 < hi <= 1.0
     assert interval([None, float("nan")])[3] == 0
-    assert interval([5.0]) == (5.0, 5.0, 5.0, 1)
+    assert interval([5.0])[::3] == (5.0, 1) and all(math.isnan(v) for v in interval([5.0])[1:3])   # no interval
     # Wilson (scipy.stats.binomtest): 3 of 4
     assert interval([1, 1, 0, 1], binary=True)[1:3] == pytest.approx((0.3006418, 0.9544127), abs=1e-6)
-    # a bounded metric near its bound: the t-interval leaves the range, the bootstrap one does not
+    # a bounded metric near its bound: the t-interval leaves the range, the bounded one does not, and
+    # it may reach beyond the largest value (the data's range is not the metric's)
     vals = [0.0, 0.0, 0.0, 0.1, 0.9]
     assert interval(vals)[1] < 0.0
     m, lo, hi, n = interval(vals, bounded=True)
-    assert 0.0 <= lo <= m <= hi <= 0.9 and n == 5
-    assert interval(vals, bounded=True) == interval(vals, bounded=True)      # seeded: repeatable
+    assert 0.0 == lo <= m <= 0.9 < hi and n == 5
+    from world.runtime.sweep.summary import summarize
+    from world.runtime.sweep import RunResult, RunSpec
+    spec = RunSpec(point={"loss_prob": 0.0}, seed=1, slug="loss0-s1", scenario=None, key="0" * 64)
+    rs = [RunResult(spec=spec, status="completed", metrics={"scalars": {"delivered_ratio": 1.0}})] * 3
+    (row,) = summarize(rs, ["loss_prob"])[1]          # all equal in [0, 1]: Wilson, not zero width
+    assert row["delivered_ratio_n"] == 3 and row["delivered_ratio_hi"] == 1.0 and row["delivered_ratio_lo"] < 0.5
 
 
 @pytest.mark.unit

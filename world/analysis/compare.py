@@ -7,14 +7,17 @@ a 95 % interval. The baseline of a cell is the same cell with each ``KEY`` set t
 other swept parameters kept), so ``--baseline loss_prob=0 --baseline delay_s=0`` compares every
 cell with the perfect channel.
 
-Intervals (all 95 %, two-sided):
+Intervals (all 95 %, two-sided, from :mod:`world.analysis.intervals`, the module the sweep summary
+uses too; coverage >= 0.93 from n = 3 pairs, docs/statistics.md):
 
-* ``t``: Student-t interval of the mean paired difference (metrics that are roughly symmetric);
-* ``bootstrap``: BCa bootstrap of the mean paired difference (scipy.stats.bootstrap, 9999
-  resamples of the seeds, seeded from ``config.seeding.rng(0, "compare", ...)`` so a report repeats)
-  for metrics that are bounded or skewed (ratios, errors, ages);
-* success (0/1): each cell's success rate with its Wilson score interval, the paired difference of
-  rates with a bootstrap interval, and the exact McNemar p-value from the discordant pairs.
+* every metric: Hall's skewness-corrected t interval of the mean paired difference, within the
+  difference's natural range (e.g. [-1, 1] for a ratio; for a metric bounded on both sides whose
+  differences are all equal, the Wilson interval of the rescaled mean);
+* success (0/1): besides, each cell's success rate with its Wilson score interval and the exact
+  McNemar p-value from the discordant pairs.
+
+Every printed interval has its n beside it: the ``pairs`` column of the table and the CSV, and the
+tick labels of the figure.
 
 ``n80`` is the number of seeds a paired comparison needs to detect the observed mean difference with
 80 % power at the 5 % level (normal approximation, n = ((z_0.975 + z_0.8) sd_d / mean_d)^2).
@@ -30,31 +33,25 @@ from typing import Any
 
 import numpy as np
 
-from config.seeding import rng
+from world.analysis.intervals import BINARY_METRICS, difference_range, mean_interval, wilson_intervals
 
 Z975 = 1.959963984540054
 Z80 = 0.8416212335729143
-N_RESAMPLES = 9999
 
 # (metric, label, interval method)
 METRICS = (
     ("success", "success", "binary"),
-    ("formation_error_final", "final formation error (f)", "bootstrap"),
-    ("delivered_ratio", "delivered / sent", "bootstrap"),
-    ("peer_error_mean_m", "peer belief error (m)", "bootstrap"),
-    ("aoi_mean_s", "age of information (s)", "bootstrap"),
-    ("arrival_time_max_s", "last arrival (s)", "bootstrap"),
+    ("formation_error_final", "final formation error (f)", "hall-t"),
+    ("delivered_ratio", "delivered / sent", "hall-t"),
+    ("peer_error_mean_m", "peer belief error (m)", "hall-t"),
+    ("aoi_mean_s", "age of information (s)", "hall-t"),
+    ("arrival_time_max_s", "last arrival (s)", "hall-t"),
 )
 LABELS = {m: lab for m, lab, _ in METRICS} | {
     "messages_per_vehicle_minute": "frames / vehicle-min", "channel_utilization": "channel utilization",
     "peer_nees_mean": "peer NEES (mean)", "min_separation_m": "min separation (m)",
     "min_clearance_m": "min clearance (m)"}
-BOUNDED_OR_SKEWED = {"success", "success_sim1", "success_sim2", "all_arrived", "delivered_ratio",
-                     "formation_error_final", "formation_error_mean", "peer_error_mean_m",
-                     "peer_error_p95_m", "peer_error_max_m", "aoi_mean_s", "aoi_max_s",
-                     "peer_in_2sigma_frac", "pos_in_2sigma_frac", "latency_mean_s", "latency_p95_s",
-                     "arrival_time_max_s", "arrival_time_mean_s"}   # every other metric: t interval
-BINARY = {"success", "success_sim1", "success_sim2", "all_arrived"}
+BINARY = BINARY_METRICS
 
 
 class CompareError(ValueError):
@@ -81,41 +78,14 @@ def wilson(k: int, n: int) -> tuple[float, float]:
     """95 % Wilson score interval of k successes in n."""
     if n == 0:
         return math.nan, math.nan
-    p = k / n
-    den = 1 + Z975 ** 2 / n
-    c = (p + Z975 ** 2 / (2 * n)) / den
-    h = Z975 * math.sqrt(p * (1 - p) / n + Z975 ** 2 / (4 * n * n)) / den
-    return max(0.0, c - h), min(1.0, c + h)
+    lo, hi = wilson_intervals(k, n)
+    return float(lo), float(hi)
 
 
-def t_interval(d: np.ndarray) -> tuple[float, float]:
-    from scipy.stats import t as student_t
-    n = len(d)
-    m = float(d.mean())
-    if n < 2:
-        return math.nan, math.nan
-    h = float(student_t.ppf(0.975, n - 1) * d.std(ddof=1) / math.sqrt(n))
-    return m - h, m + h
-
-
-def bootstrap_interval(d: np.ndarray, gen: np.random.Generator) -> tuple[float, float]:
-    """BCa bootstrap interval of the mean of ``d`` (percentile if BCa is undefined)."""
-    import warnings
-
-    from scipy.stats import bootstrap
-    if len(d) < 2:
-        return math.nan, math.nan
-    if np.all(d == d[0]):
-        return float(d[0]), float(d[0])
-    for method in ("BCa", "percentile"):
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            res = bootstrap((d,), np.mean, confidence_level=0.95, n_resamples=N_RESAMPLES, method=method,
-                            rng=gen)
-        lo, hi = float(res.confidence_interval.low), float(res.confidence_interval.high)
-        if math.isfinite(lo) and math.isfinite(hi):
-            return lo, hi
-    return math.nan, math.nan
+def diff_interval(metric: str, d: np.ndarray) -> tuple[float, float]:
+    """95 % interval of the mean paired difference ``d`` of ``metric`` (NaNs below 2 pairs)."""
+    iv = mean_interval(d, *difference_range(metric))
+    return (iv.lo, iv.hi) if len(d) >= 2 else (math.nan, math.nan)
 
 
 def seeds_needed(diff: float, sd: float) -> float:
@@ -128,11 +98,13 @@ def seeds_needed(diff: float, sd: float) -> float:
 def method_of(metric: str) -> str:
     if metric in BINARY:
         return "binary"
-    return "bootstrap" if metric in BOUNDED_OR_SKEWED else "t"
+    return "hall-t"
 
 
-def paired(metric: str, base: dict[int, float], cell: dict[int, float], gen: np.random.Generator,
+def paired(metric: str, base: dict[int, float], cell: dict[int, float], gen: np.random.Generator | None = None,
            method: str | None = None) -> Paired:
+    """The paired comparison of ``cell`` with ``base`` (seed -> value) over their common seeds.
+    (``gen`` is unused since the bootstrap went; kept so existing callers still work.)"""
     method = method or method_of(metric)
     seeds = sorted(set(base) & set(cell))
     b = np.array([base[s] for s in seeds], float)
@@ -141,7 +113,7 @@ def paired(metric: str, base: dict[int, float], cell: dict[int, float], gen: np.
     n = len(d)
     if n == 0:
         return Paired(metric, method, 0, math.nan, math.nan, math.nan, math.nan, math.nan, math.inf)
-    lo, hi = t_interval(d) if method == "t" else bootstrap_interval(d, gen)
+    lo, hi = diff_interval(metric, d)
     sd = float(d.std(ddof=1)) if n > 1 else math.nan
     out = Paired(metric, method, n, float(b.mean()), float(c.mean()), float(d.mean()), lo, hi,
                  seeds_needed(float(d.mean()), sd), sd)
@@ -236,8 +208,7 @@ def compare(sweep_dir: Path, baseline: list[str], metrics: list[str] | None = No
         if bcell not in data:
             continue
         for m in names:
-            gen = rng(0, "compare", m, *cell)
-            p = paired(m, data[bcell][m], data[cell][m], gen)
+            p = paired(m, data[bcell][m], data[cell][m])
             row: dict[str, Any] = dict(zip(axes, cell))
             row.update(metric=m, method=p.method, pairs=p.n, baseline_mean=p.base_mean, cell_mean=p.cell_mean,
                        diff=p.diff, diff_lo=p.lo, diff_hi=p.hi, diff_sd=p.sd, n80=p.n80, is_baseline=int(bcell == cell))
@@ -265,7 +236,8 @@ def _digits(metric: str) -> int:
 
 
 def table(axes: list[str], rows: list[dict], markdown: bool = False) -> str:
-    """One line per cell: success rate (Wilson) and, per metric, the mean paired difference [95 %]."""
+    """One line per cell: success rate (Wilson) and, per metric, the mean paired difference [95 %];
+    n is the ``pairs`` column (and beside an interval of a metric fewer pairs have)."""
     metrics = list(dict.fromkeys(r["metric"] for r in rows))
     metrics = ["success", *[m for m in metrics if m != "success"]] if "success" in metrics else metrics
     label = LABELS
@@ -295,7 +267,8 @@ def table(axes: list[str], rows: list[dict], markdown: bool = False) -> str:
             if r["is_baseline"]:
                 line.append(f"{r['cell_mean']:.{nd}f} (baseline mean)" if math.isfinite(r["cell_mean"]) else "-")
             else:
-                line.append(f"{_f(r['diff'], nd)} [{_f(r['diff_lo'], nd)}, {_f(r['diff_hi'], nd)}]")
+                n_here = "" if r["pairs"] == any_row["pairs"] else f" (n = {r['pairs']})"    # fewer pairs have it
+                line.append(f"{_f(r['diff'], nd)} [{_f(r['diff_lo'], nd)}, {_f(r['diff_hi'], nd)}]{n_here}")
         lines.append(line)
     if markdown:
         out = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
@@ -336,12 +309,14 @@ def plot(axes: list[str], rows: list[dict], path: Path, title: str = "") -> Path
         hi = np.array([r["diff_hi"] for r in sel], float)
         ax.errorbar(x, d, yerr=[np.nan_to_num(d - lo), np.nan_to_num(hi - d)], fmt="o", ms=4, capsize=3)
         ax.axhline(0.0, color="0.5", lw=0.8)
-        ax.set_xticks(x, ["/".join(_show(r[a]) for a in axes) for r in sel], rotation=60, fontsize=7)
+        ax.set_xticks(x, ["/".join(_show(r[a]) for a in axes) + f" (n={r['pairs']})" for r in sel],
+                      rotation=60, fontsize=7)
         ax.set_title(f"Δ {label.get(m, m)}", fontsize=9)
         ax.grid(True, alpha=0.3)
     for ax in axs.ravel()[len(metrics):]:
         ax.set_visible(False)
-    fig.suptitle(f"{title} paired differences vs baseline (95 %); cells {'/'.join(axes)}", fontsize=10)
+    fig.suptitle(f"{title} paired differences vs baseline (95 %, n pairs per cell); cells {'/'.join(axes)}",
+                 fontsize=10)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=100)
     plt.close(fig)
