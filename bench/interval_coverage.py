@@ -29,7 +29,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from world.analysis.intervals import mean_intervals, wilson_intervals  # noqa: E402
+from world.analysis.intervals import mean_intervals, paired_rate_difference, wilson_intervals  # noqa: E402
 
 NS = (2, 3, 5, 10, 20)
 EULER = 0.5772156649015329
@@ -70,6 +70,59 @@ def old_bca_clipped(x: np.ndarray, n_resamples: int = 9999) -> tuple[float, floa
     return m - h, m + h
 
 
+def old_compare_bootstrap(d: np.ndarray, n_resamples: int = 9999) -> tuple[float, float]:
+    """``auvfleet compare``'s former interval of a mean paired difference (BCa, percentile fallback)."""
+    from scipy.stats import bootstrap
+
+    from config.seeding import rng
+    if len(d) < 2:
+        return math.nan, math.nan
+    if np.all(d == d[0]):
+        return float(d[0]), float(d[0])
+    for method in ("BCa", "percentile"):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            res = bootstrap((d,), np.mean, confidence_level=0.95, n_resamples=n_resamples, method=method,
+                            rng=rng(0, "compare", "bench"))
+        lo, hi = float(res.confidence_interval.low), float(res.confidence_interval.high)
+        if math.isfinite(lo) and math.isfinite(hi):
+            return lo, hi
+    return math.nan, math.nan
+
+
+def paired_rows(reps: int, reps_b: int) -> list[list[str]]:
+    """Paired differences as ``auvfleet compare`` makes them: success (0/1 pairs sharing the seed's
+    randomness) and an arrival-like continuous metric (the cell slower by gamma(4, 5) s)."""
+    rows = []
+    for label, (p_base, p_keep, p_gain) in (("paired success diff, base 0.9, keep 0.8, gain 0.3", (0.9, 0.8, 0.3)),
+                                            ("paired success diff, independent, p = 0.5", (0.5, 0.5, 0.5))):
+        after, before = [], []
+        for n in NS:
+            g = np.random.default_rng([11, n, int(p_base * 100)])
+            base = (g.random((reps, n)) < p_base).astype(float)
+            u = g.random((reps, n))
+            cell = np.where(base == 1.0, u < p_keep, u < p_gain).astype(float)
+            true = p_base * p_keep + (1 - p_base) * p_gain - p_base
+            _, lo, hi = paired_rate_difference(cell, base)
+            after.append(f"{np.mean((lo <= true + 1e-12) & (true - 1e-12 <= hi)):.3f}")
+            d = cell[:reps_b] - base[:reps_b]
+            ok = [(lambda b: b[0] <= true + 1e-12 and true - 1e-12 <= b[1])(old_compare_bootstrap(v)) for v in d]
+            before.append(f"{np.mean(ok):.2f}")
+        rows += [[label, "before: compare's BCa bootstrap", *before], [label, "after: Bonett-Price", *after]]
+    after, before = [], []
+    for n in NS:
+        g = np.random.default_rng([12, n])
+        common = g.gumbel(300.0, 30.0, (reps, n))
+        d = (common + g.gamma(4.0, 5.0, (reps, n))) - common
+        _, lo, hi = mean_intervals(d, -math.inf, math.inf, wilson_if_equal=False)
+        after.append(f"{np.mean((lo <= 20.0) & (20.0 <= hi)):.3f}")
+        ok = [(lambda b: b[0] <= 20.0 <= b[1])(old_compare_bootstrap(v)) for v in d[:reps_b]]
+        before.append(f"{np.mean(ok):.2f}")
+    label = "paired arrival diff (gamma(4, 5) s slower)"
+    rows += [[label, "before: compare's BCa bootstrap", *before], [label, "after: intervals.py", *after]]
+    return rows
+
+
 def student_t(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     from scipy import stats
     n = x.shape[-1]
@@ -102,6 +155,7 @@ def main() -> int:
             cov["before: BCa clipped to data"].append(f"{np.mean(ok):.2f}")
         for k, v in cov.items():
             rows.append([name, k, *v])
+    rows += paired_rows(a.reps, a.reps_bootstrap)
     p_grid = (0.5, 0.8, 0.9, 0.95)
     from scipy.stats import binom
     wil = []

@@ -69,11 +69,13 @@ def test_paired_difference_intervals():
     a = diff_interval("aoi_mean_s", x)
     assert a == diff_interval("aoi_mean_s", x) and a[0] < x.mean() < a[1]          # no randomness
     assert a[1] - x.mean() > x.mean() - a[0]                                        # right skew: longer up
-    # a difference of a [0, 1] metric stays in [-1, 1]; all-equal differences of it get Wilson's width
+    # a difference of a [0, 1] metric stays in [-1, 1]; pairs that all agree: zero width
     lo, hi = diff_interval("delivered_ratio", np.array([0.9, -0.95, 0.99]))
     assert lo == -1.0 and hi == 1.0                # the t interval reaches past both ends: clipped
-    lo, hi = diff_interval("delivered_ratio", np.zeros(10))
-    assert -1.0 < lo < 0.0 < hi < 1.0
+    assert diff_interval("delivered_ratio", np.zeros(10)) == (0.0, 0.0)
+    # success: every pair agrees, yet the rates' difference is uncertain (Bonett-Price)
+    p = paired("success", {s: 1.0 for s in range(10)}, {s: 1.0 for s in range(10)})
+    assert p.diff == 0.0 and -0.3 < p.lo < -0.1 and 0.1 < p.hi < 0.3
     assert diff_interval("formation_error_final", np.full(5, 0.3)) == pytest.approx((0.3, 0.3))
     assert all(math.isnan(v) for v in diff_interval("aoi_mean_s", np.array([1.0])))
     assert seeds_needed(0.1, 0.1) == 8 and seeds_needed(0.0, 1.0) == math.inf

@@ -123,3 +123,38 @@ def test_hall_inverse_is_the_inverse():
     for bound, target in ((lo, t), (hi, -t)):
         T = (m - bound) / se
         assert np.allclose(T + a / 6 + a * T ** 2 / 3 + a ** 2 * T ** 3 / 27, target)
+
+
+def _paired_success(g, reps, n, p_base, p_keep, p_gain):
+    """Paired 0/1 outcomes: the baseline succeeds with p_base; the cell keeps a success with
+    p_keep and turns a failure into one with p_gain (common random numbers make pairs agree)."""
+    base = (g.random((reps, n)) < p_base).astype(float)
+    u = g.random((reps, n))
+    cell = np.where(base == 1.0, u < p_keep, u < p_gain).astype(float)
+    true = p_base * p_keep + (1 - p_base) * p_gain - p_base
+    return cell, base, true
+
+
+@pytest.mark.unit
+@pytest.mark.parametrize("p_base, p_keep, p_gain", [(0.9, 0.8, 0.3), (0.5, 0.7, 0.2), (0.95, 1.0, 0.0),
+                                                    (0.7, 0.9, 0.5), (0.5, 0.5, 0.5)])
+def test_paired_success_difference_covers(p_base, p_keep, p_gain):
+    from world.analysis.intervals import paired_rate_difference
+    got = {}
+    for n in (3, 5, 10, 20):
+        cell, base, true = _paired_success(np.random.default_rng([4, n]), REPS, n, p_base, p_keep, p_gain)
+        _, lo, hi = paired_rate_difference(cell, base)
+        assert np.all((-1.0 <= lo) & (lo <= hi) & (hi <= 1.0))
+        got[n] = float(np.mean((lo <= true + 1e-12) & (true - 1e-12 <= hi)))
+    assert all(c >= 0.93 for c in got.values()), got
+
+
+@pytest.mark.unit
+def test_paired_difference_of_a_skewed_metric_covers():
+    # arrival times of a cell and its baseline sharing the seed's randomness: d is skewed too
+    g = np.random.default_rng(5)
+    for n in (3, 5, 10, 20):
+        common = g.gumbel(300.0, 30.0, (REPS, n))
+        d = (common + g.gamma(4.0, 5.0, (REPS, n))) - common         # the cell is slower by gamma(4, 5)
+        _, lo, hi = mean_intervals(d, -math.inf, math.inf, wilson_if_equal=False)
+        assert np.mean((lo <= 20.0) & (20.0 <= hi)) >= 0.93, n

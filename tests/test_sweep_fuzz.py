@@ -12,8 +12,8 @@ invalid values, keys in any order) go through ``auvfleet sweep --dry-run``. The 
 * the order of the keys does not matter: the same experiment with its sections, grid axes and
   override keys shuffled is accepted or refused alike, and accepted plans hold the same runs.
 
-A short budget runs in the fast tier; ``test_experiment_property_long`` (slow) runs many more
-examples and also starts a few ticks of an in-process run of accepted experiments.
+A short budget (15 examples) runs in the fast tier; ``test_experiment_property_long`` (slow) runs
+1000 examples (``--hypothesis-show-statistics`` prints how many were accepted and refused) and also starts a few ticks of an in-process run of accepted experiments.
 """
 from __future__ import annotations
 
@@ -45,20 +45,29 @@ def open_water() -> str:
 
 # (section.key or a plain [grid] channel key, candidate values: valid ones, out of range, non-finite,
 # wrong type); the cross-field rules they reach: modem x tick (x guidance.T), loss x burst, t_max x tick
-POOL: dict[str, list] = {
-    "channel.modem": ["ideal", "fsk80", "psk1000", "warp9", 3],
-    "channel.mac": ["broadcast", "tdma", "event", "aloha"],
-    "clock.tick_s": [0.2, 1.0, 0.4, 0.3, 0.0, -1.0, math.nan, "fast"],
-    "guidance.T": [0.2, 0.1, 0.0, math.inf],
-    "world.t_max_s": [30.0, 60.0, 0.1, -5.0, math.nan, "long"],
-    "channel.loss_prob": [0.0, 0.3, 0.9, 1.5, -0.1],
-    "channel.burst_length": [1.0, 2.0, 0.5],
-    "channel.delay_s": [0.0, 2.0, -1.0, math.inf],
-    "channel.nope": [1.0],
-    "warp.x": [1],
+POOL: dict[str, tuple[list, list]] = {     # key -> (valid values, invalid ones)
+    "channel.modem": (["ideal", "ideal", "fsk80", "psk1000"], ["warp9", 3]),
+    "channel.mac": (["broadcast", "broadcast", "tdma", "event"], ["aloha"]),
+    "clock.tick_s": ([0.2, 1.0, 0.4], [0.3, 0.0, -1.0, math.nan, "fast"]),
+    "guidance.T": ([0.2, 0.1], [0.0, math.inf]),
+    "world.t_max_s": ([30.0, 60.0], [0.1, -5.0, math.nan, "long"]),
+    "channel.loss_prob": ([0.0, 0.3, 0.9], [1.5, -0.1]),
+    "channel.burst_length": ([1.0, 2.0], [0.5]),
+    "channel.delay_s": ([0.0, 2.0], [-1.0, math.inf]),
+    "channel.nope": ([], [1.0]),
+    "warp.x": ([], [1]),
 }
-PLAIN = {"loss_prob": POOL["channel.loss_prob"], "delay_s": POOL["channel.delay_s"], "jitter_s": [0.0, 0.5, -2.0]}
-SEEDS = st.lists(st.integers(-1, 4), min_size=0, max_size=3)
+PLAIN = {"loss_prob": POOL["channel.loss_prob"], "delay_s": POOL["channel.delay_s"], "jitter_s": ([0.0, 0.5], [-2.0])}
+
+
+def value(draw, key):
+    """A value for ``key``: a valid one five times in six (when it has any), else an invalid one."""
+    valid, invalid = POOL.get(key) or PLAIN[key]
+    return draw(st.sampled_from(valid if valid and draw(st.integers(0, 5)) else invalid))
+
+
+SEEDS = st.one_of(st.lists(st.integers(0, 4), min_size=1, max_size=3, unique=True),      # valid
+                  st.lists(st.integers(-1, 4), min_size=0, max_size=3))                   # anything
 
 
 def toml_value(v) -> str:
@@ -77,15 +86,15 @@ def toml_value(v) -> str:
 def experiments(draw):
     """(seeds, mode, grid {key: [values]}, overrides {section.key: value})."""
     seeds = draw(SEEDS)
-    mode = draw(st.sampled_from(["inprocess", "processes", "fast"]))
+    mode = draw(st.sampled_from(["inprocess", "inprocess", "processes", "fast"]))
     grid = {}
     for key in draw(st.lists(st.sampled_from(sorted(POOL) + sorted(PLAIN)), max_size=2, unique=True)):
-        cands = POOL.get(key, PLAIN.get(key))
-        grid[key] = draw(st.lists(st.sampled_from(cands), min_size=1, max_size=2, unique_by=repr))
+        values = [value(draw, key) for _ in range(draw(st.integers(1, 2)))]
+        grid[key] = list({repr(v): v for v in values}.values())            # distinct
     overrides = {}
     for key in draw(st.lists(st.sampled_from(sorted(POOL)), max_size=3, unique=True)):
         if key not in grid:
-            overrides[key] = draw(st.sampled_from(POOL[key]))
+            overrides[key] = value(draw, key)
     return seeds, mode, grid, overrides
 
 
@@ -194,7 +203,7 @@ def test_experiment_property_short(case):
 
 @pytest.mark.unit
 @pytest.mark.slow
-@settings(max_examples=600, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=1000, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(cases())
 def test_experiment_property_long(case):
     _run(case, full=sum(COUNTS.values()) % 10 == 0)      # every tenth example on sim1 itself
@@ -226,4 +235,4 @@ def test_accepted_experiments_run(tmp_path):
         assert dry_run(p)[0] == 0
         for spec in plan(load_experiment(p)):
             rec = run_here(spec.scenario, tmp_path / spec.name)
-            assert rec.get("status") in ("completed", "failed", "timeout"), rec
+            assert rec.get("status") == "completed", rec           # a few seconds, every vehicle alive

@@ -10,10 +10,10 @@ cell with the perfect channel.
 Intervals (all 95 %, two-sided, from :mod:`world.analysis.intervals`, the module the sweep summary
 uses too; coverage >= 0.93 from n = 3 pairs, docs/statistics.md):
 
-* every metric: Hall's skewness-corrected t interval of the mean paired difference, within the
-  difference's natural range (e.g. [-1, 1] for a ratio; for a metric bounded on both sides whose
-  differences are all equal, the Wilson interval of the rescaled mean);
-* success (0/1): besides, each cell's success rate with its Wilson score interval and the exact
+* a continuous metric: Hall's skewness-corrected t interval of the mean paired difference, within
+  the difference's natural range (e.g. [-1, 1] for a ratio);
+* success (0/1): the paired difference of the rates with the Bonett-Price adjusted Wald interval
+  for paired proportions, each cell's success rate with its Wilson score interval, and the exact
   McNemar p-value from the discordant pairs.
 
 Every printed interval has its n beside it: the ``pairs`` column of the table and the CSV, and the
@@ -33,7 +33,13 @@ from typing import Any
 
 import numpy as np
 
-from world.analysis.intervals import BINARY_METRICS, difference_range, mean_interval, wilson_intervals
+from world.analysis.intervals import (
+    BINARY_METRICS,
+    difference_range,
+    mean_interval,
+    paired_rate_difference,
+    wilson_intervals,
+)
 
 Z975 = 1.959963984540054
 Z80 = 0.8416212335729143
@@ -83,9 +89,17 @@ def wilson(k: int, n: int) -> tuple[float, float]:
 
 
 def diff_interval(metric: str, d: np.ndarray) -> tuple[float, float]:
-    """95 % interval of the mean paired difference ``d`` of ``metric`` (NaNs below 2 pairs)."""
-    iv = mean_interval(d, *difference_range(metric))
+    """95 % interval of the mean paired difference ``d`` of a continuous ``metric`` (NaNs below 2 pairs)."""
+    iv = mean_interval(d, *difference_range(metric), wilson_if_equal=False)
     return (iv.lo, iv.hi) if len(d) >= 2 else (math.nan, math.nan)
+
+
+def rate_diff_interval(cell: np.ndarray, base: np.ndarray) -> tuple[float, float]:
+    """95 % interval of the paired difference of two success rates (Bonett-Price; NaNs without pairs)."""
+    if len(cell) == 0:
+        return math.nan, math.nan
+    _, lo, hi = paired_rate_difference(np.round(cell), np.round(base))
+    return float(lo), float(hi)
 
 
 def seeds_needed(diff: float, sd: float) -> float:
@@ -113,7 +127,7 @@ def paired(metric: str, base: dict[int, float], cell: dict[int, float], gen: np.
     n = len(d)
     if n == 0:
         return Paired(metric, method, 0, math.nan, math.nan, math.nan, math.nan, math.nan, math.inf)
-    lo, hi = diff_interval(metric, d)
+    lo, hi = rate_diff_interval(c, b) if method == "binary" else diff_interval(metric, d)
     sd = float(d.std(ddof=1)) if n > 1 else math.nan
     out = Paired(metric, method, n, float(b.mean()), float(c.mean()), float(d.mean()), lo, hi,
                  seeds_needed(float(d.mean()), sd), sd)

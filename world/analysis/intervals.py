@@ -17,7 +17,11 @@ has the table):
   every message): the Wilson score interval of the mean rescaled to [0, 1] (a variable in [0, 1] with
   mean p has variance <= p (1 - p), so a zero spread is no evidence of zero variance). Without it
   such a cell would print a zero-width interval that covers almost never.
-* a **rate** of 0/1 outcomes (success): the Wilson score interval (k of n).
+* a **rate** of 0/1 outcomes (success): the Wilson score interval (k of n); the paired difference of
+  two rates (``auvfleet compare``): the Bonett-Price adjusted Wald interval for paired proportions.
+* a paired difference of a continuous metric: Hall's interval within the difference's range, no
+  Wilson fallback (differences that all agree give a zero-width interval: nothing in the pairs
+  speaks of a difference; each cell's own interval is in ``summary.csv``).
 * n < 2 for a mean: no interval (NaN bounds; a CSV shows an empty cell).
 
 No bootstrap: the BCa bootstrap clipped to the data's range (what the sweep summary used before)
@@ -101,12 +105,12 @@ def wilson_intervals(k: np.ndarray | float, n: np.ndarray | int) -> tuple[np.nda
     return np.clip(c - h, 0.0, 1.0), np.clip(c + h, 0.0, 1.0)
 
 
-def mean_intervals(x: np.ndarray, lower: float = -math.inf,
-                   upper: float = math.inf) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def mean_intervals(x: np.ndarray, lower: float = -math.inf, upper: float = math.inf,
+                   wilson_if_equal: bool = True) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(mean, lo, hi) over the last axis of ``x`` (finite values, n = x.shape[-1]): Hall's
-    skewness-corrected t interval within [lower, upper], the Wilson fallback for an all-equal sample
-    of a metric bounded on both sides (see the module doc). NaN bounds when n < 2 (unless that
-    fallback applies)."""
+    skewness-corrected t interval within [lower, upper], and (``wilson_if_equal``) the Wilson
+    fallback for an all-equal sample of a metric bounded on both sides (see the module doc). NaN
+    bounds when n < 2 (unless that fallback applies)."""
     x = np.asarray(x, float)
     n = x.shape[-1]
     m = x.mean(axis=-1)
@@ -133,7 +137,7 @@ def mean_intervals(x: np.ndarray, lower: float = -math.inf,
         hi = np.where(flat, m, m - se * h_inv(-t))
     lo = np.maximum(lo, lower)
     hi = np.minimum(hi, upper)
-    if math.isfinite(lower) and math.isfinite(upper) and upper > lower:
+    if wilson_if_equal and math.isfinite(lower) and math.isfinite(upper) and upper > lower:
         flat_all = np.all(x == x[..., :1], axis=-1)
         if np.any(flat_all):
             wl, wh = wilson_intervals((m - lower) / (upper - lower) * n, n)
@@ -146,14 +150,15 @@ def _finite(values: Iterable) -> np.ndarray:
     return np.asarray([float(v) for v in values if v is not None and np.isfinite(v)], float)
 
 
-def mean_interval(values: Iterable, lower: float = -math.inf, upper: float = math.inf) -> Interval:
+def mean_interval(values: Iterable, lower: float = -math.inf, upper: float = math.inf,
+                  wilson_if_equal: bool = True) -> Interval:
     """The 95 % interval of the mean of the finite ``values`` (None and NaN dropped)."""
     v = _finite(values)
     n = len(v)
     if n == 0:
         return Interval(math.nan, math.nan, math.nan, 0, "none")
-    m, lo, hi = mean_intervals(v, lower, upper)
-    bounded = math.isfinite(lower) and math.isfinite(upper)
+    m, lo, hi = mean_intervals(v, lower, upper, wilson_if_equal)
+    bounded = wilson_if_equal and math.isfinite(lower) and math.isfinite(upper)
     method = "wilson-mean" if bounded and np.all(v == v[0]) else ("hall-t" if n >= 2 else "none")
     return Interval(float(m), float(lo), float(hi), n, method)
 
@@ -166,6 +171,26 @@ def rate_interval(values: Iterable) -> Interval:
         return Interval(math.nan, math.nan, math.nan, 0, "none")
     lo, hi = wilson_intervals(float(np.round(v.sum())), n)
     return Interval(float(v.mean()), float(lo), float(hi), n, "wilson")
+
+
+def paired_rate_difference(cell: np.ndarray, base: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(difference, lo, hi) of two paired 0/1 outcomes over the last axis (``cell - base`` of the
+    success rates): the Bonett-Price adjusted Wald interval for paired proportions (D. G. Bonett and
+    R. M. Price, "Adjusted Wald confidence interval for a difference of binomial proportions based on
+    paired data", J. Educ. Behav. Stat. 37(4), 2012): with n12 / n21 the pairs where only the cell /
+    only the baseline succeeds, p12 = (n12 + 1) / (n + 2), p21 = (n21 + 1) / (n + 2),
+    ``p12 - p21 +- z sqrt((p12 + p21 - (p12 - p21)^2) / (n + 2))`` within [-1, 1]. It has width when
+    every pair agrees; measured coverage >= 0.95 from n = 3 (tests/test_intervals.py), where
+    Newcombe's hybrid score interval dipped to 0.90."""
+    cell = np.asarray(cell, float)
+    base = np.asarray(base, float)
+    n = cell.shape[-1]
+    n12 = np.sum(cell * (1.0 - base), -1)
+    n21 = np.sum((1.0 - cell) * base, -1)
+    p12, p21 = (n12 + 1.0) / (n + 2.0), (n21 + 1.0) / (n + 2.0)
+    d = p12 - p21
+    h = Z975 * np.sqrt(np.clip(p12 + p21 - d * d, 0.0, None) / (n + 2.0))
+    return cell.mean(-1) - base.mean(-1), np.maximum(d - h, -1.0), np.minimum(d + h, 1.0)
 
 
 def metric_interval(metric: str, values: Iterable) -> Interval:
