@@ -33,7 +33,6 @@ def write_outputs(out: Path, exp: Experiment, results: list[RunResult], plots: b
             summary_plots(results, exp.grid.axes(), out / "figures", exp.info.name)
 
 
-
 def dry_run(experiment_path: str | Path, *, runner: str | None = None, seeds: int | None = None,
             stream=None) -> int:
     """``auvfleet sweep --dry-run``: load and plan the experiment (every run's scenario built and

@@ -60,7 +60,6 @@ def finalize(out: Outcome, spec: RunSpec, runs_dir: Path) -> RunResult:
                      host=out.host, runner=out.runner)
 
 
-
 class SweepBusy(RuntimeError):
     """Another sweep process holds the sweep folder."""
 

@@ -15,6 +15,7 @@ from typing import Any
 from config.schema import ConfigError, build, resolve_dataclass
 from world.runtime.sweep.experiment import SLUG_NAMES, Experiment, GridSpec
 
+
 @dataclass(frozen=True)
 class RunSpec:
     point: dict[str, float]     # swept parameter -> value
@@ -27,7 +28,6 @@ class RunSpec:
     def name(self) -> str:
         """The run's folder name under ``runs/``."""
         return f"{self.slug}-{self.key[:8]}"
-
 
 
 def apply_changes(scenario, changes: dict[str, dict[str, Any]], file: str, where: str):
