@@ -25,10 +25,10 @@ has the table):
 * n < 2 for a mean: no interval (NaN bounds; a CSV shows an empty cell).
 
 No bootstrap: the BCa bootstrap clipped to the data's range (what the sweep summary used before)
-measured 0.45-0.87 coverage at n = 2-5 and 0.92 at n = 10 on beta(2, 8); percentile-type bootstraps
-cannot reach beyond the observed values, which is exactly what small samples of skewed metrics need.
-Hall's interval agrees with the bootstrap-t to first order at large n, so one method serves every n
-(no switch, no discontinuity between n = 9 and 10).
+measured 0.45 / 0.71 / 0.82 / 0.91 coverage at n = 2 / 3 / 5 / 10 on beta(2, 8) (bench/interval_coverage.py);
+percentile-type bootstraps cannot reach beyond the observed values, which is exactly what small
+samples of skewed metrics need. Hall's correction does analytically what a bootstrap-t would estimate
+by resampling, so one method serves every n (no switch, no discontinuity at some n).
 
 Everything is vectorized over leading axes (``mean_intervals(x)`` with ``x`` of shape (..., n)), so
 the coverage test runs thousands of repetitions in milliseconds with the very code the reports use.
