@@ -23,7 +23,12 @@ class LocalExecutor:
     processes); the in-process runner in N spawned processes (never forked). A pool process that
     dies breaks the pool: a new pool is made and every run in flight is resubmitted, unless it has
     already been started ``max_attempts`` times (counted by its attempt folders); then it is
-    recorded as failed."""
+    recorded as failed. A run lost ``LOSSES_PER_ATTEMPT * max_attempts`` times is failed too, even
+    without attempt folders: pool processes that die before they start a run (a script calling
+    run_sweep without ``if __name__ == "__main__":``, which spawned processes re-import) would
+    otherwise break pool after pool for ever."""
+
+    LOSSES_PER_ATTEMPT = 5
 
     dashboard: str | None = None
 
@@ -31,6 +36,7 @@ class LocalExecutor:
                  max_attempts: int = 3) -> None:
         self.jobs, self.runner, self.work_root, self.custom = jobs, runner, work_root, custom
         self.max_attempts = max_attempts
+        self.losses: dict[str, int] = {}     # task key -> pools lost with it in flight
         self.stop = threading.Event()
         self.use_processes = custom is None and runner == "inprocess"
         self.pool = self._new_pool()
@@ -89,8 +95,14 @@ class LocalExecutor:
             self.pool = self._new_pool()
             for task in lost:
                 started = len(list(self.work_root.glob(f"{task.name}.*")))    # one folder per attempt
+                self.losses[task.key] = self.losses.get(task.key, 0) + 1
                 if started >= self.max_attempts:
                     out.append((task, failed_outcome(task, f"its process died in {started} attempts")))
+                elif self.losses[task.key] >= self.LOSSES_PER_ATTEMPT * self.max_attempts:
+                    out.append((task, failed_outcome(
+                        task, f"pool processes died {self.losses[task.key]} times before starting it (a script "
+                              "that calls run_sweep needs if __name__ == '__main__': spawned processes "
+                              "re-import it)")))
                 else:
                     self.submit(task)
         return out
