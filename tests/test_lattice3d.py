@@ -7,11 +7,18 @@ import math
 import numpy as np
 import pytest
 
+from config.seeding import rng
 from guidance_params import unit_test_params
+from vehicle.guidance.ideal_point import IdealPointParams
+from vehicle.guidance.ideal_point3d import random_cloud, simulate_fleets3
 from vehicle.guidance.lattice3d import (HCP_ODD, LATTICES, UNIT_OFFSETS, check_lattice, lattice_errors3,
                                         lattice_forces3, layer_spacing, vertex_force3, vertices)
 
 P = unit_test_params()
+# the 3-D lattices: d_c = 7 m (< f/4) so that two vertices of different peers 10 m apart stay two wells
+# (with the planar d_c = 10 m a point jams between them: 3-5 of 10 releases of 8 points formed)
+P3 = unit_test_params(d_c=7.0, damping=0.15)
+RELEASES3 = 6
 COUNTS = {"square": 4, "cubic": 6, "hex_prism": 8, "fcc": 12, "hcp": 12}
 
 
@@ -106,3 +113,26 @@ def test_square_lattice_in_3d_is_the_planar_cell_on_a_level_fleet():
     assert np.allclose(ac3[:, :2], ac2, rtol=1e-12, atol=1e-15) and np.all(ac3[:, 2] == 0)
     assert np.allclose(ao3[:, :2], ao2, rtol=1e-12, atol=1e-15) and np.all(ao3[:, 2] == 0)
     assert np.allclose(lattice_errors3(lift(pos2[:6]), "square", P.f), lattice_errors(pos2[:6], P.f))
+
+
+@pytest.mark.integration
+@pytest.mark.slow
+@pytest.mark.parametrize("lattice", ["cubic", "hex_prism", "fcc", "hcp"])
+def test_random_cloud_of_eight_settles_into_the_lattice(lattice):
+    """8 ideal points released at rest in a ball of diameter 2 f settle into the lattice: every
+    point within 0.05 f of a vertex of another's cell (measured with this seed: 6 of 6 releases for
+    cubic, hex_prism and hcp, 5 of 6 for fcc, whose failure has two points jammed 0.11 and 0.14 f off
+    a vertex, between two peers' vertices; with d_c = 10 m 3-5 of 10 formed)."""
+    z_ref = 50.0
+    x0 = random_cloud(rng(1, "lattice3d-release", lattice), RELEASES3, 8, 2 * P3.f, (0.0, 0.0, z_ref))
+    x, v, _ = simulate_fleets3(x0, P3, IdealPointParams(), 4000, lattice, z_ref)
+    err = lattice_errors3(x, lattice, P3.f, z_ref) / P3.f            # (releases, points)
+    formed = err.max(axis=1) < 0.05
+    print(f"\n{lattice}: formed {formed.sum()} of {RELEASES3}; max error / f {np.round(err.max(axis=1), 3)}")
+    assert formed.sum() >= RELEASES3 - 1
+    # settled: at rest; and the lattice is 3-D (more than one layer), with the right neighbour count
+    assert np.abs(v[formed]).max() < 0.01
+    h = layer_spacing(lattice, P3.f)
+    for xr in x[formed]:
+        layers = np.unique(np.round((xr[:, 2] - xr[0, 2]) / h))
+        assert len(layers) >= 2
