@@ -82,3 +82,21 @@ def test_column_prism_field_is_the_planar_field():
                              np.column_stack((peers2, np.full(len(peers2), 30.0))), P, "square",
                              mask_vertices=False)
         assert np.allclose(f3[:2], f2, rtol=1e-10, atol=1e-12) and f3[2] == 0.0
+
+
+def test_rotor3_slides_under_a_hull_and_breaks_ties_by_preference():
+    from vehicle.guidance.field3d import rotor_force3
+    hull = Prism(Rectangle(center=(0.0, 0.0), half_length=20.0, half_breadth=150.0), top_m=None, bottom_m=30.0)
+    x = np.array([-28.0, 0.0, 36.0])                  # in front of and below the hull's front-bottom edge
+    d, n = hull.distance_normal(x[None])
+    goal = np.array([1.0, 0.0, 0.0])
+    PR = unit_test_params(d_c=7.0, A_r=10.0)
+    r = rotor_force3(d, n, goal, PR, "over")
+    assert r[0] > 0 and r[2] > 0                       # forward and down: under the hull
+    assert abs(np.dot(r, n[0])) < 1e-12                # tangential
+    wall = Prism(Circle(center=(30.0, 0.0), radius=10.0))   # a column, goal dead behind it
+    d, n = wall.distance_normal(np.array([[0.0, 0.0, 40.0]]))
+    around = rotor_force3(d, n, goal, PR, "around")
+    assert around[2] == 0 and abs(around[1]) > 0 and around[0] == pytest.approx(0.0, abs=1e-12)
+    with pytest.raises(ValueError, match="rotor_prefer"):
+        rotor_force3(d, n, goal, PR, "sideways")

@@ -13,8 +13,14 @@
 - the lattice (``lattice3d``): vertex attraction with the generalized masks and the peers' safety
   spheres;
 - damping ``-damping v``.
-No rotor here: the 3-D rotor (issue 19, item 4) is not built; the stator and the water column's
-boundaries alone steer over a seamount and under a keel.
+- the rotor in 3-D (issue 19, item 4, a first form): for each solid, the tangential term of eq. 26
+  (magnitude a_r(d) = A_r/d^2 exp(A_r/d), saturated) along the part of the way-point direction that
+  is tangent to the solid (w - (w . n) n, normalized): the vehicle slides along the surface
+  towards the goal, so it goes under a hull or over a block instead of stopping against it. When
+  the goal is dead behind the solid (that tangent vanishes) the ``rotor_prefer`` direction decides:
+  ``"over"`` the vertical tangent (away from the solid's nearer end: under a surface hull, over a
+  bottom block), ``"around"`` the horizontal one (to starboard of the normal). No hysteresis yet
+  (issue 11's is planar) and no rotor on the water column's boundaries.
 """
 from __future__ import annotations
 
@@ -35,6 +41,7 @@ class Forces3:
     """Contributions to f (m/s^2, NED), each (3,)."""
 
     obstacles: np.ndarray
+    rotor: np.ndarray
     boundaries: np.ndarray
     waypoint: np.ndarray
     vertices: np.ndarray
@@ -43,7 +50,7 @@ class Forces3:
 
     @property
     def total(self) -> np.ndarray:
-        return self.obstacles + self.boundaries + self.waypoint + self.vertices + self.peers + self.damping
+        return self.obstacles + self.rotor + self.boundaries + self.waypoint + self.vertices + self.peers + self.damping
 
 
 def waypoint_force3(x, w, A_p: float, A_0: float) -> np.ndarray:
@@ -51,6 +58,30 @@ def waypoint_force3(x, w, A_p: float, A_0: float) -> np.ndarray:
     delta = np.asarray(w, float) - np.asarray(x, float)
     d = float(np.sqrt(np.dot(delta, delta)))
     return A_p * delta if A_p * d <= A_0 else (A_0 / d) * delta
+
+
+ROTOR_PREFER = ("over", "around")
+
+
+def rotor_force3(d: np.ndarray, n: np.ndarray, goal_dir: np.ndarray, params: GuidanceParams,
+                 prefer: str = "over", tie_tol: float = 1e-3) -> np.ndarray:
+    """Sum over solids of the 3-D rotor term; d (K,), n (K, 3) at the vehicle, goal_dir (3,) unit."""
+    if prefer not in ROTOR_PREFER:
+        raise ValueError(f"rotor_prefer must be one of {list(ROTOR_PREFER)}, got {prefer!r}")
+    if params.A_r <= 0 or not len(d):
+        return np.zeros(3)
+    t = goal_dir[None, :] - (n @ goal_dir)[:, None] * n                    # tangent part of the goal
+    norm = np.linalg.norm(t, axis=1)
+    if prefer == "over":
+        up = np.array([0.0, 0.0, -1.0])
+        alt = up[None, :] - (n @ up)[:, None] * n
+        alt = np.where((n[:, 2] > 0)[:, None], -alt, alt)                   # below the solid: go down
+    else:
+        alt = np.column_stack((-n[:, 1], n[:, 0], np.zeros(len(n))))         # horizontal, starboard of n
+    t = np.where((norm > tie_tol)[:, None], t, alt)
+    tn = np.linalg.norm(t, axis=1)
+    t = np.where((tn > 0)[:, None], t / np.where(tn > 0, tn, 1.0)[:, None], 0.0)
+    return obstacle_force(d, t, params.A_r, params.obstacle_saturation).sum(axis=0)
 
 
 def vertex_mask(verts: np.ndarray, solids: Sequence[Solid], water: WaterColumn | None,
@@ -71,18 +102,25 @@ def vertex_mask(verts: np.ndarray, solids: Sequence[Solid], water: WaterColumn |
 
 def total_force3(position, velocity, waypoint, solids: Sequence[Solid], water: WaterColumn | None,
                  peer_positions, params: GuidanceParams, lattice: str, z_ref: float = 0.0,
-                 A_boundary: float = 7.5, mask_vertices: bool = True) -> tuple[np.ndarray, Forces3]:
+                 A_boundary: float = 7.5, mask_vertices: bool = True,
+                 rotor_prefer: str | None = None) -> tuple[np.ndarray, Forces3]:
     """f (3,) at one vehicle and its parts; position, velocity (3,); waypoint (3,) or None;
     peer_positions (M, 3) (non-finite rows ignored). ``mask_vertices`` False keeps the chapter's
     masking only (the safety spheres): with column prisms, no water column and the square lattice
-    on a level fleet the force is then the planar field's (rotor off)."""
+    on a level fleet the force is then the planar field's (rotor off). ``rotor_prefer`` None: no
+    rotor; "over" / "around": the 3-D rotor on the solids (needs a way-point)."""
     x = np.asarray(position, float).reshape(3)
     v = np.asarray(velocity, float).reshape(3)
     zero = np.zeros(3)
-    a_obs = zero
+    a_obs, a_rot = zero, zero
     if solids:
         d, n = solids_distance_normal(solids, x[None])
         a_obs = obstacle_force(d[0], n[0], params.A_plus, params.obstacle_saturation).sum(axis=0)
+        if rotor_prefer is not None and waypoint is not None:
+            g = np.asarray(waypoint, float) - x
+            gn = float(np.linalg.norm(g))
+            if gn > 0:
+                a_rot = rotor_force3(d[0], n[0], g / gn, params, rotor_prefer)
     a_bnd = zero
     if water is not None:
         d, n = water.boundaries(x[None])
@@ -105,6 +143,6 @@ def total_force3(position, velocity, waypoint, solids: Sequence[Solid], water: W
         mask = vertex_mask(verts, solids, water, params.safety_radius) if masked else None
         a_vert, a_peer = lattice_forces3(x, good, params, lattice, z_ref, vertex_mask=mask)
     a_damp = -params.damping * v if params.damping else zero
-    parts = Forces3(obstacles=a_obs, boundaries=a_bnd, waypoint=a_wp, vertices=a_vert, peers=a_peer,
+    parts = Forces3(obstacles=a_obs, rotor=a_rot, boundaries=a_bnd, waypoint=a_wp, vertices=a_vert, peers=a_peer,
                     damping=a_damp)
     return parts.total, parts
