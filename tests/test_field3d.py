@@ -100,3 +100,36 @@ def test_rotor3_slides_under_a_hull_and_breaks_ties_by_preference():
     assert around[2] == 0 and abs(around[1]) > 0 and around[0] == pytest.approx(0.0, abs=1e-12)
     with pytest.raises(ValueError, match="rotor_prefer"):
         rotor_force3(d, n, goal, PR, "sideways")
+
+
+def test_compiled_kernel_matches_the_numpy_oracle():
+    from vehicle.guidance.field3d import total_force3_reference
+    from vehicle.guidance.field3d_kernels import call_total_force3
+    from comms.obstacles import Ellipse
+    solids = SOLIDS + [Prism(Ellipse(center=(10.0, -40.0), semi_major=15.0, semi_minor=6.0, heading=1.0),
+                             top_m=40.0, bottom_m=70.0), Prism(Circle(center=(-20.0, 50.0), radius=9.0))]
+    PR = unit_test_params(d_c=7.0, A_r=10.0, waypoint_group_radius=60.0, damping=0.15)
+    g = np.random.default_rng(11)
+    for lattice in ("hcp", "fcc", "hex_prism", "cubic", "square"):
+        for k in range(12):
+            x = np.array([g.uniform(-60, 60), g.uniform(-60, 60), g.uniform(5, 95)])
+            v = g.normal(size=3)
+            wp = None if k == 0 else np.array([g.uniform(-300, 300), g.uniform(-300, 300), g.uniform(10, 90)])
+            peers = x + g.normal(size=(5, 3)) * 30
+            water = None if k == 1 else WATER
+            prefer = (None, "over", "around")[k % 3]
+            ref, parts = total_force3_reference(x, v, wp, solids, water, peers, PR, lattice, 50.0,
+                                                rotor_prefer=prefer)
+            out = call_total_force3(x, v, wp, solids, water, peers, PR, lattice, 50.0, 7.5, True, prefer)
+            want = np.stack([parts.obstacles, parts.rotor, parts.boundaries, parts.waypoint, parts.vertices,
+                             parts.peers, parts.damping])
+            assert np.allclose(out, want, rtol=1e-12, atol=1e-14), (lattice, k)
+    # the tie case of the rotor (goal dead behind a column) in both preferences
+    for prefer in ("over", "around"):
+        x = np.array([-40.0, 50.0, 30.0])
+        wp = np.array([200.0, 50.0, 30.0])
+        ref, parts = total_force3_reference(x, np.zeros(3), wp, solids[-1:], None, np.zeros((0, 3)), PR, "cubic",
+                                            rotor_prefer=prefer)
+        out = call_total_force3(x, np.zeros(3), wp, solids[-1:], None, np.zeros((0, 3)), PR, "cubic", 0.0, 7.5,
+                                True, prefer)
+        assert np.allclose(out[1], parts.rotor, rtol=1e-12, atol=1e-14)

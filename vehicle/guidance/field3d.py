@@ -31,6 +31,7 @@ import numpy as np
 
 from comms.ocean.solids import Solid, solids_distance_normal
 from comms.ocean.water_column import WaterColumn
+from vehicle import kernels
 from vehicle.guidance.lattice3d import lattice_forces3, vertices
 from vehicle.guidance.params import GuidanceParams
 from vehicle.guidance.potentials import obstacle_force
@@ -104,6 +105,25 @@ def total_force3(position, velocity, waypoint, solids: Sequence[Solid], water: W
                  peer_positions, params: GuidanceParams, lattice: str, z_ref: float = 0.0,
                  A_boundary: float = 7.5, mask_vertices: bool = True,
                  rotor_prefer: str | None = None) -> tuple[np.ndarray, Forces3]:
+    """:func:`total_force3_reference` through the compiled kernel (vehicle/guidance/field3d_kernels.py)
+    unless AUVFLEET_KERNELS=numpy; same arguments and result (1e-12 relative)."""
+    if not kernels.compiled():
+        return total_force3_reference(position, velocity, waypoint, solids, water, peer_positions, params,
+                                      lattice, z_ref, A_boundary, mask_vertices, rotor_prefer)
+    from vehicle.guidance.field3d_kernels import call_total_force3
+    peers = np.asarray(peer_positions, float).reshape(-1, 3)
+    peers = peers[np.all(np.isfinite(peers), axis=1)]
+    out = call_total_force3(position, velocity, waypoint, solids, water, peers, params, lattice, z_ref,
+                            A_boundary, mask_vertices, rotor_prefer)
+    parts = Forces3(obstacles=out[0], rotor=out[1], boundaries=out[2], waypoint=out[3], vertices=out[4],
+                    peers=out[5], damping=out[6])
+    return parts.total, parts
+
+
+def total_force3_reference(position, velocity, waypoint, solids: Sequence[Solid], water: WaterColumn | None,
+                           peer_positions, params: GuidanceParams, lattice: str, z_ref: float = 0.0,
+                           A_boundary: float = 7.5, mask_vertices: bool = True,
+                           rotor_prefer: str | None = None) -> tuple[np.ndarray, Forces3]:
     """f (3,) at one vehicle and its parts; position, velocity (3,); waypoint (3,) or None;
     peer_positions (M, 3) (non-finite rows ignored). ``mask_vertices`` False keeps the chapter's
     masking only (the safety spheres): with column prisms, no water column and the square lattice
