@@ -42,6 +42,7 @@ def _potential(x, lattice):
     return total
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("lattice", ["hcp", "fcc", "cubic"])
 def test_conservative_force_is_minus_gradient(lattice):
     g = np.random.default_rng(7)
@@ -102,6 +103,7 @@ def test_rotor3_slides_under_a_hull_and_breaks_ties_by_preference():
         rotor_force3(d, n, goal, PR, "sideways")
 
 
+@pytest.mark.slow
 def test_compiled_kernel_matches_the_numpy_oracle():
     from vehicle.guidance.field3d import total_force3_reference
     from vehicle.guidance.field3d_kernels import call_total_force3
