@@ -19,6 +19,7 @@ clearance to the keel, arrival. Success: final formation error (mean over the ve
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import pathlib
 import sys
@@ -128,7 +129,13 @@ def main() -> None:
     ap.add_argument("--first-seed", type=int, default=1)
     ap.add_argument("--t-max", type=float, default=700.0)
     ap.add_argument("--png", type=pathlib.Path, default=None)
+    ap.add_argument("--u-min", type=float, default=0.0,
+                    help="GuidanceParams.u_min (m/s): a floor on the commanded speed, so that a vehicle "
+                         "held back by a hull keeps the pitch authority to dive under it (0 = default)")
     args = ap.parse_args()
+    global GUIDANCE
+    GUIDANCE = dataclasses.replace(GUIDANCE, u_min=args.u_min)
+    print(f"guidance: d_c {GUIDANCE.d_c} m, A_c {GUIDANCE.A_c} m/s^2, u_min {GUIDANCE.u_min} m/s; t_max {args.t_max} s")
     print("seed | err_final/f (mean, max) | min sep m | min alt m | min depth m | min keel m | max pitch | "
           "collisions | strike | broach | dist to wp m | x final (min, max) m | success | wall s | final errors/f")
     ok = 0
