@@ -13,7 +13,8 @@ STAMP := $(VENV)/.installed
 $(STAMP): pyproject.toml
 	$(PY) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
-	$(BIN)/pip install --quiet -e '.[test,dev,video,browser,cluster]'
+	$(BIN)/pip install --quiet -e '.[test,dev,video,browser,cluster,interop,certs,ocean]'
+	$(BIN)/auvfleet kernels
 	touch $(STAMP)
 
 run: $(STAMP)
@@ -26,8 +27,8 @@ test-fast: $(STAMP)
 	$(BIN)/python -m pytest -q -m "(unit or integration) and not slow and not browser"
 
 check: $(STAMP)
-	$(BIN)/ruff check comms config vehicle world tests bench
-	$(BIN)/mypy comms config vehicle world
+	$(BIN)/ruff check comms config vehicle world auvfleet tests bench examples
+	$(BIN)/mypy comms config vehicle world auvfleet
 
 # headless chromium + chromedriver for the viewer's browser tests (tests/test_viewer_browser.py).
 # Installed from Debian's package manager when missing; if that cannot be done (not root, no apt),
