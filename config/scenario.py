@@ -28,6 +28,7 @@ from typing import Any
 
 import numpy as np
 
+from comms.acoustic.rules import channel_problems
 from comms.channel import ChannelParams
 from comms.obstacles import Obstacle, obstacle_from_dict
 from comms.runlog import LogParams
@@ -348,6 +349,9 @@ class Scenario:
                      f"boundary after it ends, so a longer tick adds latency")
             if max(ids) > 255:
                 fail("vehicles", "the acoustic payload carries vehicle ids 0..255")
+        # the MACs' slot rule and the modem's frame limit (issue 25: checked here, not at start-up)
+        for key, problem in channel_problems(self.channel, T, intent=self.peers.predictor == "intent"):
+            fail(key, problem)
         # geometric sanity: nothing may start inside an obstacle, the way-point must be free
         wp = np.asarray(self.mission.waypoint, float)
         for i, ob in enumerate(self.obstacles):

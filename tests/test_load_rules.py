@@ -29,6 +29,14 @@ CASES = {
     "duplicate_ids": (SIM1 + "\n[[vehicles]]\nid = 0\nposition = [5.0, 5.0]\n", "vehicles", "unique"),
     "t_max_below_a_tick": (SIM1.replace("t_max_s = 1200.0", "t_max_s = 0.5"), "world.t_max_s", "tick"),
     "bad_criteria": (_with("criteria", "region_f = -1.0"), "criteria", "region_f"),
+    # issue 25: rules a component checked only when it was built, now checked at load
+    "tdma_guard_below_T": (SIM1 + '\n[channel]\nmodem = "fsk80"\nmac = "tdma"\ntdma_guard_s = 0.01\n'
+                           '\n[clock]\ntick_s = 0.2\n', "channel.tdma_guard_s", "sample period T"),
+    "tdma_guard_below_T_ideal_modem": (_with("channel", 'mac = "poll"\ntdma_guard_s = 0.1'),
+                                       "channel.tdma_guard_s", "sample period T"),
+    "event_guard_below_a_longer_T": (SIM1 + '\n[channel]\nmac = "event"\ntdma_guard_s = 0.3\n'
+                                     '\n[guidance]\nT = 0.5\n\n[clock]\ntick_s = 1.0\nplant_dt_s = 0.05\n',
+                                     "channel.tdma_guard_s", "sample period T"),
 }
 
 
@@ -66,3 +74,36 @@ def test_blocks_for_the_agent_and_the_world_are_narrow():
     assert not hasattr(vb, "zenoh") and not hasattr(vb, "world") and not hasattr(vb, "obstacles")
     assert not hasattr(wb, "estimator") and not hasattr(wb, "channel")
     assert vb.guidance is sc.guidance and wb.world is sc.world
+
+
+def test_the_slot_rule_at_load_is_the_one_the_mac_applies():
+    """The load-time TDMA guard rule and the MAC's own check are one function: a guard the scenario
+    refuses is one the schedule refuses, with the same words (issue 25)."""
+    from comms.acoustic.mac import TdmaSchedule
+    from comms.acoustic.rules import guard_problem
+    problem = guard_problem(0.01, 0.2)
+    assert problem and "sample period T" in problem
+    with pytest.raises(ValueError) as err:
+        TdmaSchedule([0, 1], 0, 3.7, 0.2).check(0.01)
+    assert str(err.value) == problem
+    assert guard_problem(0.2, 0.2) is None and guard_problem(0.3, 0.2) is None
+
+
+def test_a_frame_larger_than_the_modem_packet_is_a_load_time_problem():
+    """The modem's frame limit (ModemPreset.n_frames raises at send time) is stated at load too.
+    No shipped preset is too small for a shipped layout (so no scenario can show it); a 16-byte
+    modem shows that the rule names the frame and the limit."""
+    from comms.acoustic import payload
+    from comms.acoustic.modems import ModemPreset, preset
+    from comms.acoustic.rules import frame_problem
+    tiny = ModemPreset(name="tiny", bit_rate_bps=80.0, frame_bytes=16, max_frames=1, carrier_hz=22000.0,
+                       bandwidth_hz=4000.0, modulation="fsk")
+    wide = payload.frame_bytes("report", intent=True, layout="wide")
+    problem = frame_problem(tiny, "report", wide)
+    assert problem and "16 bytes" in problem and str(wide) in problem
+    with pytest.raises(ValueError):
+        tiny.n_frames(wide)
+    for name in ("fsk80", "psk1000", "psk5000", "ideal"):
+        for layout in ("compact", "wide"):
+            assert frame_problem(preset(name), "report",
+                                 payload.frame_bytes("report", intent=True, layout=layout)) is None

@@ -52,6 +52,7 @@ from collections import Counter
 from collections.abc import Mapping, Sequence
 from typing import Any, NamedTuple, Protocol
 
+from comms.acoustic.rules import guard_problem
 from comms.channel import (  # MACS: the one list, next to ChannelParams
     MACS,
     SendSchedule,
@@ -126,9 +127,9 @@ class TdmaSchedule:
 
     def check(self, guard_s: float) -> None:
         """A frame may start up to one sample late: the guard must absorb it."""
-        if guard_s + 1e-12 < self.T:
-            raise ValueError(f"tdma_guard_s ({guard_s} s) must be >= the sample period T ({self.T} s): "
-                             "a slot's frame starts at the first sample in the slot, up to T late")
+        problem = guard_problem(guard_s, self.T)     # the same rule the scenario checks at load
+        if problem:
+            raise ValueError(problem)
         if self.slot_s < self.T:
             raise ValueError(f"TDMA slot ({self.slot_s} s) shorter than the sample period T ({self.T} s)")
 
