@@ -25,6 +25,8 @@ import dataclasses
 import math
 from typing import NamedTuple
 
+from comms.acoustic.modems import PRESETS
+from comms.acoustic.payload import LAYOUTS
 from config.fields import param
 from config.seeding import rng
 
@@ -50,16 +52,20 @@ class ChannelParams:
                                  'broadcast MAC: "aligned" (every first broadcast at t = 0, the original '
                                  'behaviour: senders in step) or "random" (each sender starts at its own '
                                  'offset, uniform in [0, min_interval_s) from the seeded stream '
-                                 '("channel", "broadcast_phase", id): clocks not in step)')
+                                 '("channel", "broadcast_phase", id): clocks not in step)',
+                                 choices=BROADCAST_PHASES)
     # -- the physical medium (issue 12; comms/acoustic). Unused with modem = "ideal". ------------
     modem: str = param("ideal", "-", "issue 12; comms/acoustic/modems.py",
                        'modem preset: "ideal" (delay_s + jitter_s, no airtime: the original link), '
-                       '"fsk80", "psk1000", "psk5000"')
+                       '"fsk80", "psk1000", "psk5000"',
+                       choices=tuple(PRESETS))
     report_layout: str = param("compact", "-", "issue 12; comms/acoustic/payload.py",
                                'acoustic own-state report: "compact" (bit-packed, 15 bytes, 18 with '
-                               'intent) or "wide" (byte-aligned, 25 / 31 bytes)')
+                               'intent) or "wide" (byte-aligned, 25 / 31 bytes)',
+                               choices=LAYOUTS)
     mac: str = param("broadcast", "-", "issue 12",
-                     'medium access: "broadcast" (periodic, min_interval_s), "tdma", "poll", "event"')
+                     'medium access: "broadcast" (periodic, min_interval_s), "tdma", "poll", "event"',
+                     choices=MACS)
     sound_speed_mps: float = param(1500.0, "m/s", "ns-3 UanPropModelThorp, UnetStack, muNet",
                                    "speed of sound: propagation delay = range / c")
     interference_range_m: float = param(3000.0, "m", "design (UnetStack: 2000 m comm / 3000 m interference)",
@@ -68,7 +74,8 @@ class ChannelParams:
     wind_mps: float = param(1.0, "m/s", "ns-3 UanNoiseModelDefault Wind", "wind speed of the ambient-noise model")
     shipping: float = param(0.0, "-", "ns-3 UanNoiseModelDefault Shipping", "shipping activity 0..1 of the noise model")
     per_model: str = param("ber", "-", "ns-3 UanPhyPerCommonModes / UanPhyPerGenDefault",
-                           '"ber": PER = 1 - (1 - BER)^bits; "threshold": lost below snr_threshold_db')
+                           '"ber": PER = 1 - (1 - BER)^bits; "threshold": lost below snr_threshold_db',
+                           choices=("ber", "threshold"))
     snr_threshold_db: float = param(8.0, "dB", "ns-3 UanPhyPerGenDefault Threshold",
                                     'SNR below which a frame is lost (per_model = "threshold")')
     # -- medium access (comms/acoustic/mac.py, issue 12 part B) ----------------------------------

@@ -32,7 +32,8 @@ _NAMESPACE = re.compile(r"^[A-Za-z0-9_.\-]+(/[A-Za-z0-9_.\-]+)*$")
 class ZenohParams:
     """How the processes of one run reach each other. Empty strings mean "off" / "derive"."""
 
-    transport: str = param("unix", "", "design", "'unix' (socket file, default) or 'tcp' (loopback port)")
+    transport: str = param("unix", "", "design", "'unix' (socket file, default) or 'tcp' (loopback port)",
+                           choices=TRANSPORTS)
     socket_dir: str = param("", "", "design", "directory of the unix socket; '' = the run directory")
     host: str = param("127.0.0.1", "", "design", "tcp host to listen on / connect to")
     port: int = param(0, "", "design", "tcp port; 0 = pick a free port per run")

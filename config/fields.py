@@ -10,12 +10,17 @@ import dataclasses
 from typing import Any
 
 
-def param(default: Any, unit: str, source: str, doc: str = "", **kwargs: Any) -> Any:
+def param(default: Any, unit: str, source: str, doc: str = "", *, choices: tuple | None = None,
+          **kwargs: Any) -> Any:
     """A dataclass field with ``unit``, ``source`` and ``doc`` metadata.
 
+    ``choices``: the values a field that names one of a few options may take (its block's
+    ``__post_init__`` enforces them; generated tests, tests/test_fuzz_scenarios.py, read them here).
     Mutable defaults (tuples are fine; lists/dicts are not) must use ``default_factory`` via kwargs.
     """
-    meta = {"unit": unit, "source": source, "doc": doc}
+    meta: dict[str, Any] = {"unit": unit, "source": source, "doc": doc}
+    if choices is not None:
+        meta["choices"] = tuple(choices)
     if "default_factory" in kwargs:
         return dataclasses.field(default_factory=kwargs.pop("default_factory"), metadata=meta, **kwargs)
     return dataclasses.field(default=default, metadata=meta, **kwargs)

@@ -133,11 +133,13 @@ FAULT_KINDS = ("sensor", "modem_outage", "partition")
 class FaultSpec:
     kind: str = param("sensor", "-", "issues 6, 12",
                       '"sensor" (forced sensor fault), "modem_outage" (a vehicle\'s modem off), '
-                      '"partition" (two groups cannot hear each other)')
+                      '"partition" (two groups cannot hear each other)',
+                      choices=FAULT_KINDS)
     vehicle: int = param(0, "-", "issues 6, 12", "vehicle whose sensors fault / whose modem is out")
     channels: tuple[str, ...] = param(("x", "y"), "-", "issue 6",
                                       f"measurement channels forced to the fault state, of {STATE_NAMES}")
-    direction: str = param("both", "-", "issue 12", 'modem_outage: "tx", "rx" or "both"')
+    direction: str = param("both", "-", "issue 12", 'modem_outage: "tx", "rx" or "both"',
+                           choices=("tx", "rx", "both"))
     groups: tuple[tuple[int, ...], ...] = param((), "-", "issue 12",
                                                 "partition: two disjoint lists of vehicle ids")
     start_s: float = param(0.0, "s", "issue 6", "start of the fault window (sim time)")

@@ -49,7 +49,8 @@ class PeerParams:
     max_prediction_s: float = param(30.0, "s", "design choice",
                                     "velocity is not extrapolated further than this past the last message")
     predictor: str = param("cv", "-", "issue 12",
-                           "'cv' (constant velocity) or 'intent' (the sender's command, see peers.py)")
+                           "'cv' (constant velocity) or 'intent' (the sender's command, see peers.py)",
+                           choices=("cv", "intent"))
     intent_accel_noise: float = param(0.004, "m/s^2/sqrt(Hz)", "tuned: mean NEES ~2 on sim1, fsk80, tdma, seed 1",
                                       "white-noise acceleration density of the intent predictor's covariance")
 

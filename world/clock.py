@@ -12,7 +12,8 @@ CLOCK_MODES = ("lockstep", "realtime")
 @dataclass(frozen=True, kw_only=True)
 class ClockParams:
     mode: str = param("lockstep", "-", "issue 5",
-                      "'lockstep': as fast as the processes allow, deterministic; 'realtime': paced")
+                      "'lockstep': as fast as the processes allow, deterministic; 'realtime': paced",
+                      choices=CLOCK_MODES)
     tick_s: float = param(1.0, "s", "design choice",
                           "simulated time per world tick (vehicles run their samples inside it)")
     time_warp: float = param(1.0, "-", "issue 5", "real-time mode only: simulated seconds per wall second")

@@ -53,7 +53,8 @@ class GuidanceParams:
     rotor_tie_break: str = param("position", "-", "ours (eq. 29, case r_i = 1)",
                                  "how the rotor side is picked: 'position' (the group's extent seen "
                                  "from the vehicle, then the velocity on a tie) or 'velocity' "
-                                 "(velocity first, as eq. 29 prints for r_i = 1, then the extent)")
+                                 "(velocity first, as eq. 29 prints for r_i = 1, then the extent)",
+                                 choices=("position", "velocity"))
     # --- dissipation, sec. 2.1 ---
     damping: float = param(0.15, "1/s", "ours (sec. 2.1: the chapter relies on lag for dissipation)",
                            "viscous term -damping * v added to f; the guidance's velocity command is a "

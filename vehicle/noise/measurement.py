@@ -113,7 +113,8 @@ class MeasurementNoiseParams:
                                                "12x12 mixing of the noise channels, noise <- S_y @ noise",
                                                default_factory=_default("S_y"))
     rate_limit: str = param("per_second", "-", "eq. 64 (decision)",
-                            "'per_second': step bound rate*T; 'per_step': step bound rate")
+                            "'per_second': step bound rate*T; 'per_step': step bound rate",
+                            choices=("per_second", "per_step"))
     initial_mode: int = param(NOMINAL, "-", "design choice", "Markov state of every channel at t = 0")
 
     def __post_init__(self) -> None:

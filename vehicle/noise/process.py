@@ -59,7 +59,8 @@ class ProcessNoiseParams:
                                  "buffeted like one at cruise; 0 = off (speed-independent)")
     rest_fraction: float = param(0.02, "-", "ours", "disturbance scale left at rest (with speed_ref_mps > 0)")
     repair: str = param("keep_diagonal", "-", "design choice",
-                        "'keep_diagonal' (Higham 2002, variances kept) or 'clip' (eigenvalue clipping)")
+                        "'keep_diagonal' (Higham 2002, variances kept) or 'clip' (eigenvalue clipping)",
+                        choices=("keep_diagonal", "clip"))
 
     def __post_init__(self) -> None:
         C = np.asarray(self.covariance, dtype=float)

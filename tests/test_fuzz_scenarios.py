@@ -1,0 +1,99 @@
+"""validate == run, shown by generated scenarios (issue 25, item 2).
+
+Property: for a scenario document generated from the typed blocks' own declarations
+(tests/scenario_strategies.py), either ``auvfleet validate`` refuses it (exit 2, nothing on stdout,
+one line ``error: FILE: KEY: problem`` on stderr) or it accepts it (exit 0) and an in-process run of
+a few ticks starts and ends with a documented status (``completed`` / ``failed``, world/runtime/
+outcome.py) and raises nothing. A short, derandomized budget runs in the fast tier; a long one
+(``slow``) prints how many examples it tried and how they ended.
+"""
+from __future__ import annotations
+
+import io
+import re
+import tempfile
+from collections import Counter
+from contextlib import redirect_stderr, redirect_stdout
+from pathlib import Path
+
+import pytest
+from hypothesis import HealthCheck, given, settings
+from scenario_strategies import base_doc, scenario_docs
+
+from config.scenario import load_scenario
+from config.schema import dump_toml
+from world.runtime.cli import main
+from world.runtime.inprocess import run_inprocess
+from world.runtime.outcome import outcome
+
+RUN_TICKS = 3
+MAX_WORK = 40_000     # vehicle plant sub-steps per example run (beyond it: one tick)
+_KEY = r"[A-Za-z_][A-Za-z0-9_]*(\[\d+\])?(\.[A-Za-z_0-9]+(\[\d+\])*)*"
+
+
+def validate_or_run(doc: dict, tally: Counter | None = None) -> str:
+    """The property for one document; returns "refused", "completed" or "failed"."""
+    with tempfile.TemporaryDirectory() as d:
+        path = Path(d) / "fuzz.toml"
+        path.write_text(dump_toml(doc))
+        out, err = io.StringIO(), io.StringIO()
+        with redirect_stdout(out), redirect_stderr(err):
+            code = main(["validate", str(path)])
+        if code == 2:
+            lines = err.getvalue().strip().splitlines()
+            assert out.getvalue() == "" and len(lines) == 1, err.getvalue()
+            assert re.fullmatch(rf"error: {re.escape(str(path))}: {_KEY}: \S.*", lines[0]), lines[0]
+            result = "refused"
+        else:
+            assert code == 0 and "ok" in out.getvalue() and err.getvalue() == ""
+            sc = load_scenario(path)
+            samples = round(sc.clock.tick_s / sc.guidance.T)
+            work = samples * round(sc.guidance.T / sc.clock.plant_dt_s) * len(sc.vehicles)
+            ticks = RUN_TICKS if work * RUN_TICKS <= MAX_WORK else 1
+            sc = sc.replace_block("world", t_max_s=min(sc.world.t_max_s, ticks * sc.clock.tick_s))
+            summary = run_inprocess(sc, Path(d) / "run")       # any exception fails the property
+            status, reason = outcome(summary)
+            assert status in ("completed", "failed"), (status, reason)
+            assert reason in ("time limit", "settled", "no vehicles alive"), reason
+            assert summary["ticks"] >= 1
+            result = status
+    if tally is not None:
+        tally[result] += 1
+    return result
+
+
+def test_the_base_document_runs():
+    """The strategies' base fleet is itself a scenario that runs (so mutations start from a good one)."""
+    assert validate_or_run(base_doc()) == "completed"
+
+
+FAST = settings(max_examples=12, deadline=None, derandomize=True, database=None,
+                suppress_health_check=[HealthCheck.too_slow])
+
+
+@pytest.mark.integration
+@FAST
+@given(scenario_docs())
+def test_validate_refuses_or_the_run_ends_with_a_status(doc):
+    validate_or_run(doc)
+
+
+LONG_TALLY: Counter = Counter()
+
+
+@pytest.mark.integration
+@pytest.mark.slow
+@settings(max_examples=3000, deadline=None, database=None,
+          suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
+@given(scenario_docs(max_mutations=6))
+def test_validate_equals_run_long(doc):
+    validate_or_run(doc, LONG_TALLY)
+
+
+@pytest.mark.integration
+@pytest.mark.slow
+def test_validate_equals_run_long_report():
+    """Prints the long run's tally (run after it, in the same session: ``-s`` shows it)."""
+    print(f"\ngenerated scenarios: {sum(LONG_TALLY.values())} ({dict(LONG_TALLY)})")
+    if LONG_TALLY:
+        assert LONG_TALLY["completed"] > 0 and LONG_TALLY["refused"] > 0
