@@ -37,6 +37,13 @@ CASES = {
     "event_guard_below_a_longer_T": (SIM1 + '\n[channel]\nmac = "event"\ntdma_guard_s = 0.3\n'
                                      '\n[guidance]\nT = 0.5\n\n[clock]\ntick_s = 1.0\nplant_dt_s = 0.05\n',
                                      "channel.tdma_guard_s", "sample period T"),
+    # found by tests/test_fuzz_scenarios.py: plant constants the run divided by or overflowed on
+    "plant_no_thrust_coefficient": (_with("plant", "C_t0 = 0.0"), "plant", "C_t0"),
+    "plant_absurd_coefficient": (_with("plant", "X_vp = 1e300"), "plant", "X_vp"),
+    "plant_tiny_length": (_with("plant", "L = 1e-300"), "plant", "L"),
+    "plant_negative_mass": (_with("plant", "m = -5454.54"), "plant", "m"),
+    "plant_no_hull_span": (_with("plant", "x_nose = -3.0"), "plant", "x_nose"),
+    "plant_singular_mass_matrix": (_with("plant", "X_udot = 0.5"), "plant", "mass matrix"),
 }
 
 

@@ -206,6 +206,11 @@ class AUVParams:
     cos_theta_min: float = param(1e-6, "-", "design choice",
                                  "|cos theta| floor in the Euler-rate kinematics (theta -> +-90 deg)")
 
+    def __post_init__(self) -> None:
+        problem = plant_problem(self)
+        if problem:
+            raise ValueError(problem)
+
     # ------------------------------------------------------------------------------------------
     @classmethod
     def mss(cls, **overrides: float) -> "AUVParams":
@@ -418,6 +423,47 @@ def _precompute(p: AUVParams) -> types.SimpleNamespace:
         eps_inv_d=1.0 / (math.sqrt(Ct1 + 1.0) - 1.0),              # eq. 39 denominator
         cmin=p.cos_theta_min, u_lim=u_lim,
     )
+
+
+MAX_PRIME_COEFFICIENT = 10.0   # sanity bound on |non-dimensional coefficient| (Table 1's largest: 0.24)
+_POSITIVE = ("rho", "g", "m", "W", "B", "L", "I_x", "I_y", "I_z", "C_t0", "h", "b", "n_max", "delta_max")
+
+
+def plant_problem(p: AUVParams) -> str | None:
+    """The first reason why the plant of ``p`` cannot be integrated, or None (issue 25: refused when
+    the scenario loads, not by a ZeroDivisionError or an overflow in the first sample):
+    the physical sizes are positive, the hull spans x_tail < x_nose, the propeller thrust
+    coefficient is positive (eq. 39 divides by sqrt(1 + C_t0 L^2 / 2) - 1), the prime coefficients
+    are within +-MAX_PRIME_COEFFICIENT (a sanity bound: the chapter's are below 0.25), the mass
+    matrix (rigid body + added mass) has a positive diagonal and is well conditioned, and every
+    derived constant is finite."""
+    for name in _POSITIVE:
+        if not getattr(p, name) > 0:
+            return f"{name} must be > 0, got {getattr(p, name)!r}"
+    if not p.x_tail < p.x_nose:
+        return f"x_nose ({p.x_nose}) must be ahead of x_tail ({p.x_tail})"
+    if not 1 <= p.n_quad <= 256:
+        return f"n_quad must be in 1..256, got {p.n_quad!r}"
+    if not 0 < p.cos_theta_min < 1:
+        return f"cos_theta_min must be in (0, 1), got {p.cos_theta_min!r}"
+    for f in dataclasses.fields(p):
+        if f.name[:2] in ("X_", "Y_", "Z_", "K_", "M_", "N_") or f.name in ("C_d0", "C_dy", "C_dz"):
+            v = getattr(p, f.name)
+            if not abs(v) <= MAX_PRIME_COEFFICIENT:
+                return f"{f.name} = {v!r} is beyond the sanity bound +-{MAX_PRIME_COEFFICIENT} of a prime coefficient"
+    with np.errstate(all="ignore"):
+        M = p.mass_matrix
+        if not (np.all(np.isfinite(M)) and np.all(np.diag(M) > 0) and np.linalg.cond(M) < 1e12):
+            return ("the mass matrix (rigid body + added mass, eqs. 31-36) must have a positive "
+                    "diagonal and be invertible (condition number < 1e12)")
+        try:
+            c = p.consts
+        except (ArithmeticError, np.linalg.LinAlgError) as exc:
+            return f"the plant's constants cannot be computed ({type(exc).__name__})"
+        for name, v in vars(c).items():
+            if isinstance(v, (float, int, np.ndarray)) and not np.all(np.isfinite(v)):
+                return f"the plant's derived constant {name} is not finite"
+    return None
 
 
 class PlantRHS:
