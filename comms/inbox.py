@@ -3,7 +3,8 @@
 Process shells hand raw ``(key, payload)`` pairs to :meth:`Inbox.accept`; it returns the decoded
 message, or ``None`` after counting why it was dropped (bad encoding, wrong schema version,
 non-finite numbers, oversize, missing/wrong authentication tag, wrong type for the key, a sender id
-that does not match the key it came on). A shell never sees a message that failed validation, and no
+that does not match the key it came on). The shells count one more reason in the same counter:
+:data:`REPLAYED`, a valid message of a tick they have already run (or one they already hold). A shell never sees a message that failed validation, and no
 bad input can raise out of here.
 """
 from __future__ import annotations
@@ -12,6 +13,8 @@ from collections import Counter
 
 from comms import keys
 from comms.messages import PEER_TYPES, MessageError, decode
+
+REPLAYED = "replayed"   # a valid message its shell had already acted on (counted by the shells)
 
 # the message type each key family must carry, and whether the key's vehicle id must match a field
 _FAMILY = {

@@ -18,6 +18,7 @@ world died), or on SIGTERM/SIGINT; its log is flushed on every exit path.
 from __future__ import annotations
 
 import math
+import os
 from pathlib import Path
 
 import numpy as np
@@ -28,7 +29,7 @@ from comms.runfolder import RunFolder
 from comms.runlog import LogWriter
 from comms.session import Mail, has_subscribers, wait_matching
 from comms.shell import ProcessShell
-from vehicle import kernels
+from vehicle import kernels, member_junk
 from vehicle import state as S
 from vehicle.agent import VehicleAgent
 from vehicle.tick import vehicle_tick
@@ -67,6 +68,9 @@ class VehicleNode(ProcessShell):
         self.sensing: dict[int, Sensing] = {}
         self.next_k = 0
         self.telemetry_every = 10   # ticks
+        # TEST-ONLY (vehicle/member_junk.py): set by tests through the environment, never by the CLI
+        self.junk: dict | None = {"seen": {}, "sent": {}, "pubs": {}} \
+            if member_junk.enabled_for(vid, os.environ) else None
 
     # -- MOOS-style hooks --------------------------------------------------------------------
     def on_startup(self) -> None:
@@ -94,12 +98,14 @@ class VehicleNode(ProcessShell):
         msg = self.inbox.accept(mail.key, mail.payload)
         if msg is None:
             return
-        if mail.tag == "tick":
-            if msg.k >= self.next_k:
-                self.ticks[msg.k] = msg
-        elif mail.tag == "sensing":
-            if msg.k >= self.next_k:
-                self.sensing[msg.k] = msg
+        if mail.tag in ("tick", "sensing"):
+            held = self.ticks if mail.tag == "tick" else self.sensing
+            if msg.k >= self.next_k and msg.k not in held:
+                held[msg.k] = msg
+                if self.junk is not None:
+                    self.junk["seen"][mail.tag] = (msg.k, mail.payload)
+            else:       # a tick or sensing already run or already held: a replay, counted
+                self.inbox.dropped[member_junk.REPLAYED] += 1
 
     def on_exit_mail(self, mail: Mail) -> None:
         if mail.tag == "world_alive" and mail.delete:
@@ -139,20 +145,47 @@ class VehicleNode(ProcessShell):
         agent = self.agent
         sensing = self.sensing.pop(tick.k)
         heard = [m for m in map(self.inbox.accept_relayed, tick.relay) if m is not None]
+        sent: dict[str, bytes] = {}
         for m in vehicle_tick(agent, sensing, tick.alive, heard):
-            self.pub_est.put(encode(m, self.secret))
+            sent[keys.estimate(self.id)] = data = encode(m, self.secret)
+            self.pub_est.put(data)
         self.log.commit()
-        self.pub_truth.put(encode(Truth(sender=self.id, k=tick.k, t=agent.t,
-                                        x=tuple(float(v) for v in agent.truth), sent=agent.seq), self.secret))
+        sent[keys.truth(self.id)] = data = encode(Truth(sender=self.id, k=tick.k, t=agent.t,
+                                                        x=tuple(float(v) for v in agent.truth),
+                                                        sent=agent.seq), self.secret)
+        self.pub_truth.put(data)
         if tick.k % self.telemetry_every == 0:
-            self.pub_tel.put(encode(Telemetry(sender=self.id, k=tick.k, t=agent.t, fields=agent.telemetry()),
-                                    self.secret))
+            sent[keys.telemetry(self.id)] = data = encode(
+                Telemetry(sender=self.id, k=tick.k, t=agent.t, fields=agent.telemetry()), self.secret)
+            self.pub_tel.put(data)
+        if self.junk is not None:
+            self._inject_junk(tick, sent)
         if has_subscribers(self.pub_mon):   # a viewer listens: build the record, else skip it
             self.pub_mon.put(monitor.encode("vehicle", **monitor_record(agent, tick.k), frames=self.frames))
         self.frames = []
         self.next_k = tick.k + 1
         for k in [k for k in self.sensing if k < self.next_k]:
             del self.sensing[k]
+
+    def _inject_junk(self, tick, sent: dict[str, bytes]) -> None:
+        """TEST-ONLY: publish vehicle/member_junk.py's batch after this tick's normal traffic. Replays:
+        this vehicle's own messages of earlier ticks and the previous tick's Tick and Sensing."""
+        j = self.junk
+        assert j is not None
+        if member_junk.due(tick.k) and tick.k >= 2:
+            replays = dict(j["sent"])
+            for tag, key in (("tick", keys.TICK), ("sensing", keys.sensing(self.id))):
+                k_seen, payload = j["prev"].get(tag, (None, None)) if "prev" in j else (None, None)
+                if payload is not None and k_seen < tick.k:
+                    replays[key] = payload
+            items = member_junk.batch(self.secret, self.id, self.sc.ids, tick.k, self.agent.t, replays)
+            for item in items:
+                if item.key not in j["pubs"]:
+                    j["pubs"][item.key] = self.publisher(item.key)
+                j["pubs"][item.key].put(item.payload)
+            self.log.write("junk", k=tick.k, items=[[i.key, i.reason] for i in items])
+        j["sent"].update(sent)                  # replayed from the next batch on (then stale)
+        j["prev"] = dict(j["seen"])
 
     def on_exit(self) -> None:
         t = self.agent.t if math.isfinite(self.agent.t) else None

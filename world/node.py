@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from comms import keys, monitor
+from comms.inbox import REPLAYED
 from comms.messages import encode
 from comms.monitor import member_zid
 from comms.runfolder import RunFolder, dumps
@@ -48,6 +49,7 @@ class WorldNode(ProcessShell):
         self.results: dict[int, dict] = {}       # vid -> {"x": truth, "sent": count} for current k
         self.relay_box: dict[int, dict[int, bytes]] = {}   # sender -> seq -> wire bytes not yet relayed
         self.relay: list[bytes] = []             # the peer messages the next Tick carries
+        self.telemetry_k: dict[int, int] = {}    # sender -> last telemetry tick logged
         self.pending: set[int] = set()           # live vehicles the current tick still waits for
         self.done_acks: set[int] = set()
         self.stop_signal: str | None = None
@@ -114,14 +116,25 @@ class WorldNode(ProcessShell):
                 self.results.setdefault(msg.sender, {})["sent"] = msg.sent
                 self._note(msg.sender)
         elif mail.tag == "telemetry":
+            if msg.k <= self.telemetry_k.get(msg.sender, -1):
+                self.inbox.dropped[REPLAYED] += 1       # a tick's telemetry again: a replay
+                return
+            self.telemetry_k[msg.sender] = msg.k
             self.log.write("telemetry", vehicle=msg.sender, k=msg.k, t=msg.t, **{"fields": msg.fields})
         elif mail.tag == "estimate":
-            if msg.sender in self.core.alive and msg.seq > self.core.counts[msg.sender]:
-                self.relay_box.setdefault(msg.sender, {})[msg.seq] = mail.payload
+            if msg.sender in self.core.alive:
+                box = self.relay_box.setdefault(msg.sender, {})
+                if msg.seq <= self.core.counts[msg.sender] or msg.seq in box:
+                    self.inbox.dropped[REPLAYED] += 1   # already relayed or held: a replay
+                    return
+                box[msg.seq] = mail.payload
                 self._note(msg.sender)
-        elif mail.tag == "truth" and msg.k == self.core.k:
-            self.results[msg.sender] = {"x": np.asarray(msg.x, float), "sent": msg.sent}
-            self._note(msg.sender)
+        elif mail.tag == "truth":
+            if msg.k == self.core.k and "x" not in self.results.get(msg.sender, {}):
+                self.results[msg.sender] = {"x": np.asarray(msg.x, float), "sent": msg.sent}
+                self._note(msg.sender)
+            elif msg.sender in self.core.alive and msg.k <= self.core.k:
+                self.inbox.dropped[REPLAYED] += 1       # a tick already answered: a replay
 
     # -- main loop ---------------------------------------------------------------------------
     def _pump(self, until, timeout_s: float) -> bool:
