@@ -73,13 +73,47 @@ def test_reasons_counted_per_link_and_faults_applied(run):
 
 
 def test_peers_get_the_quantized_report(run):
-    _, _, logs = run
-    # vehicle 2 hears vehicle 0; its belief's source time is the quantized send time
-    steps = logs.vehicles[2].by_kind["step"]
-    ages = [a for s in steps for p, a in zip(s["peers"], s["peer_age"]) if p == 0]
-    assert ages and min(ages) >= 0.0
-    rx = [r for r in logs.vehicles[2].by_kind["rx"] if r["sender"] == 0 and r["delivered"]]
+    """Vehicle 2's belief of vehicle 0, right after each report it decodes, is exactly what that
+    report's QUANTIZED values predict (the payload rebuilt from vehicle 0's logged estimate at the
+    send time, decoded as vehicle 2 decodes it, through a fresh peer table), and its age is counted
+    from the quantized send time: not the sender's exact estimate."""
+    import numpy as np
+
+    from vehicle.agent import ground_velocity
+    from vehicle.guidance.params import GuidanceParams
+    from vehicle.peers import Limits, PeerTable
+    from vehicle.state import PSI, U, X, Y, Z
+    sc, _, logs = run
+    steps0 = {round(s["t"], 6): s for s in logs.vehicles[0].by_kind["step"]}
+    steps2 = {round(s["t"], 6): s for s in logs.vehicles[2].by_kind["step"]}
+    rx = [r for r in logs.vehicles[2].by_kind["rx"] if r["sender"] == 0 and r["delivered"]
+          and r.get("frame") == "report"]
     assert rx and all(r["nbytes"] == P.frame_bytes("report") for r in rx)
+    g: GuidanceParams = sc.guidance
+    checked, worst_exact = 0, 0.0
+    for r in rx:
+        s0, s2 = steps0[round(r["t_send"], 6)], steps2[round(r["t"], 6)]
+        xh = np.asarray(s0["xhat"], float)
+        pd = np.asarray(s0["Pdiag"], float)
+        data = P.encode_report(sender=0, seq=1, t=r["t_send"], pos=(xh[X], xh[Y], xh[Z]),
+                               vel=ground_velocity(xh), heading=float(xh[PSI]), speed=float(xh[U]),
+                               pos_cov=[[pd[X], s0["Pxy"]], [s0["Pxy"], pd[Y]]], vel_var=1.0,
+                               layout=sc.channel.report_layout)
+        dec = P.decode_report(data, t_now=r["t"], ref_xy=np.asarray(s2["xhat"], float)[X:Y + 1])
+        state, cov = P.peer_state_cov(dec)
+        table = PeerTable(2, sc.peers, limits=Limits(udot_max=g.udot_max, r_max=g.r_max))
+        table.receive(peer=0, seq=1, t_source=dec["t"], state=state, cov=cov, t_now=r["t"])
+        i = list(s2["peers"]).index(0)
+        assert np.allclose(s2["peer_pos"][i], table.positions()[0], rtol=0, atol=1e-9), (r["t"], s2["peer_pos"][i])
+        assert s2["peer_age"][i] == pytest.approx(r["t"] - dec["t"], abs=1e-9)
+        # ... and those are the quantized values, not the sender's estimate
+        assert abs(dec["t"] / P.T_RES - round(dec["t"] / P.T_RES)) < 1e-6
+        assert np.max(np.abs(np.asarray(dec["pos"][:2]) - xh[X:Y + 1])) <= P.C_POS_RES / 2 + 1e-9
+        exact = xh[X:Y + 1] + ground_velocity(xh) * (r["t"] - r["t_send"])
+        worst_exact = max(worst_exact, float(np.max(np.abs(np.asarray(s2["peer_pos"][i]) - exact))))
+        checked += 1
+    assert checked == len(rx) >= 2
+    assert worst_exact > 1e-6         # the exact estimate would not have passed: quantization shows
 
 
 def test_physical_modem_needs_tick_equal_to_T():

@@ -40,6 +40,18 @@ def test_bernoulli_loss_rate(loss):
         assert abs(np.mean(bursts(out)) - 1.0 / (1.0 - loss)) < 0.05
 
 
+@pytest.mark.parametrize("burst", [0.0, 1.0, 5.0])
+def test_a_perfect_channel_loses_exactly_nothing(burst):
+    """loss_prob = 0: every message in range is delivered, independent or bursty chain alike, and the
+    physical medium's loss overlay never drops a frame either."""
+    p = ChannelParams(loss_prob=0.0, burst_length=burst)
+    out = run(Link(p, seed=11, sender=0, receiver=1), 5000)
+    assert all(d.delivered and d.reason == "ok" for d in out)
+    assert all(4.0 * i + p.delay_s <= d.t_arrive <= 4.0 * i + p.delay_s + p.jitter_s for i, d in enumerate(out))
+    overlay = Link(p, seed=11, sender=0, receiver=1)
+    assert all(overlay.loss_step() is None for _ in range(5000))
+
+
 @pytest.mark.parametrize("loss,burst", [(0.2, 5.0), (0.1, 3.0), (0.5, 8.0)])
 def test_gilbert_elliott_loss_and_burst_length(loss, burst):
     p = ChannelParams(loss_prob=loss, burst_length=burst)

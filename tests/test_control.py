@@ -99,8 +99,12 @@ def test_depth_step_converges_without_overshoot():
     run = simulate_autopilot(_x0(z=5.0), lambda t: Command(0.0, 1.5, 0.0, 0.0), lambda t: 10.0, 200.0, P, G)
     z = run["x"][:, Z]
     t_s = settling_time(run["t"], z, 10.0, 0.5)
-    print(f"\ndepth step 5 -> 10 m: settles (0.5 m) in {t_s:.1f} s, max depth {z.max():.3f} m")
-    assert t_s < 200.0 and z.max() < 10.5
+    print(f"\ndepth step 5 -> 10 m: settles (0.5 m) in {t_s:.1f} s, max depth {z.max():.4f} m, "
+          f"final {z[-1]:.4f} m")
+    assert t_s < 200.0 and abs(z[-1] - 10.0) < 0.05          # converges (within 1 % of the step)
+    # without overshoot: the depth never passes the command by more than 5 mm (0.1 % of the step;
+    # the run is deterministic and approaches from one side: its deepest point is 9.96 m)
+    assert z.max() <= 10.0 + 0.005
 
 
 def test_closed_loop_also_holds_on_the_mss_parameter_set():

@@ -1,6 +1,8 @@
 """The MACs driving a fleet (in-process, physical fsk80 modem): schedules, polls, events."""
 from __future__ import annotations
 
+import math
+
 import pytest
 
 from comms.runlog import load_log, vehicle_log_path
@@ -35,19 +37,45 @@ def test_tdma_fleet_transmits_in_its_slots_without_collisions(short_sim1, tmp_pa
 
 
 def test_poll_fleet_requests_and_answers(short_sim1, tmp_path):
-    logs = _run(short_sim1, tmp_path, t_max=40.0, mac="poll")
+    t_max, T = 40.0, 0.2
+    logs = _run(short_sim1, tmp_path, t_max=t_max, mac="poll")
     polls = [(vid, r["target"], r["t"]) for vid, log in logs.items() for r in _kind(log, "tx")
              if r["frame"] == "poll"]
     reports = {vid: [r["t"] for r in _kind(log, "tx") if r["frame"] == "report"] for vid, log in logs.items()}
     assert polls
+    slot = 8 * 15 / 80 + 300 / 1500 + 0.3            # 2.0 s (15-byte compact report, 80 bit/s), 8 s cycle
+    ids = sorted(logs)
+    cycle = len(ids) * slot
+
+    def next_opportunity(vid, t):
+        """The first sample at or after the start of vid's first slot that is not before t."""
+        m = 0
+        while True:
+            start = m * cycle + ids.index(vid) * slot
+            first = math.ceil(start / T - 1e-9) * T
+            if first >= t - 1e-9:
+                return first
+            m += 1
+
     # every request heard by its target is answered by a report in the target's next slot
+    checked = 0
     for vid, log in logs.items():
         heard = [r for r in _kind(log, "rx") if r.get("frame") == "poll" and r["delivered"]]
         for r in heard:
             req = next(p for p in polls if p[0] == r["sender"] and abs(p[2] - r["t_send"]) < 1e-9)
-            if req[1] == vid and r["t"] < 40.0 - 12.0:
-                assert any(r["t"] <= t < r["t"] + 12.0 for t in reports[vid])
-    assert any(reports.values())
+            if req[1] != vid:
+                continue                           # a request for another vehicle: not this one's to answer
+            answer = next_opportunity(vid, r["t"])
+            if answer >= t_max - 1e-9:
+                continue                           # the run ends before the target's next slot
+            assert any(abs(t - answer) < 1e-9 for t in reports[vid]), (vid, r["t"], answer, reports[vid])
+            checked += 1
+    heard_for_target = sum(1 for vid, log in logs.items() for r in _kind(log, "rx")
+                           if r.get("frame") == "poll" and r["delivered"]
+                           and next(p for p in polls if p[0] == r["sender"]
+                                    and abs(p[2] - r["t_send"]) < 1e-9)[1] == vid)
+    print(f"{len(polls)} polls sent, {heard_for_target} heard by their target, {checked} answers checked")
+    assert checked >= 3 and checked >= heard_for_target - len(ids)   # at most one per vehicle cut by the end
 
 
 def test_event_fleet_sends_fewer_reports_than_tdma(short_sim1, tmp_path):

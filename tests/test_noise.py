@@ -138,9 +138,43 @@ def test_fault_state_outputs_nan_and_faults_are_short(params):
             run = 0
     assert all(nan_mode)
     assert len(runs) > 50
-    t_ff = params.transition[X][5][5]
-    assert np.mean(runs) == pytest.approx(1.0 / (1.0 - t_ff), rel=0.15)     # ~1.03 samples
     assert max(runs) <= 4
+
+
+def _fault_runs(params, channel: int, n: int, seed: int) -> list[int]:
+    bank = GaussMarkovBank(params, rng(seed, "fault-runs"), T)
+    runs, run = [], 0
+    for _ in range(n):
+        bank.sample()
+        if bank.modes[channel] == FAULT:
+            run += 1
+        elif run:
+            runs.append(run)
+            run = 0
+    return runs
+
+
+def test_fault_runs_last_as_long_as_the_fault_persistence_says(params):
+    """A fault run's length is geometric in the FAULT row's self-transition t_ff (x: 0.0306):
+    mean 1/(1 - t_ff), sd sqrt(t_ff)/(1 - t_ff). How often the chain enters FAULT does not change
+    a run's length (Markov), so the NOMINAL row of x is given a 0.4 entry into FAULT (renormalized)
+    to see thousands of runs in 20000 samples; the FAULT row is the packaged one. Tolerance: 4
+    standard errors of the mean (a false alarm ~6e-5), which refuses t_ff = 0 and t_ff = 0.06."""
+    Tm = np.array(params.transition)
+    t_ff = Tm[X, FAULT, FAULT]
+    row = Tm[X, NOMINAL] * (0.6 / (1.0 - Tm[X, NOMINAL, FAULT]))
+    row[FAULT] = 0.4
+    Tm[X, NOMINAL] = row
+    boosted = dataclasses.replace(params, transition=tuple(tuple(tuple(r) for r in m) for m in Tm))
+    assert boosted.transition[X][FAULT][FAULT] == pytest.approx(t_ff, abs=1e-12)
+    runs = _fault_runs(boosted, X, 20000, seed=6)
+    n = len(runs)
+    assert n > 2000
+    mean, sd = 1.0 / (1.0 - t_ff), np.sqrt(t_ff) / (1.0 - t_ff)
+    tol = 4.0 * sd / np.sqrt(n)
+    assert abs(np.mean(runs) - mean) <= tol, (np.mean(runs), mean, tol)
+    for wrong in (0.0, 2 * t_ff):                  # the tolerance tells these persistences apart
+        assert abs(1.0 / (1.0 - wrong) - mean) > 2 * tol
 
 
 def test_first_sample_is_in_the_initial_state(params):
