@@ -179,7 +179,7 @@ def _build(cls: type, table: Any, file: str, where: str) -> Any:
         kwargs[name] = _convert(tp, table[name], file, _join(where, name))
     try:
         return cls(**kwargs)
-    except (ValueError, TypeError) as err:
+    except (ValueError, TypeError, ArithmeticError) as err:   # a block's own check, or its arithmetic
         raise ConfigError(file, where or cls.__name__, str(err) or type(err).__name__) from None
 
 

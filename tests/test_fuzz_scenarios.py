@@ -67,6 +67,31 @@ def test_the_base_document_runs():
     assert validate_or_run(base_doc()) == "completed"
 
 
+# Every failing example the generator found, as it found it (issue 25); each is refused at load now
+# (tests/test_load_rules.py names the rule): before, validate said ok and the run raised.
+def _found(**tables) -> dict:
+    doc = base_doc()
+    for table, values in tables.items():
+        doc.setdefault(table, {}).update(values)
+    return doc
+
+
+REGRESSIONS = {
+    "no_thrust_coefficient": _found(channel={"mac": "tdma"}, plant={"N_vdot": 1e-300, "C_t0": 0.0, "I_xy": 0.0},
+                                    measurement_noise={"rate_limit": "per_step"}),    # ZeroDivisionError
+    "absurd_coefficient": _found(plant={"X_vp": 1e300}, channel={"mac": "poll"}),      # NaN state -> MessageError
+    "huge_length": _found(plant={"L": 1e300}),                             # OverflowError inside validate
+    "speed_ref_underflows": _found(process_noise={"speed_ref_mps": 5e-324},
+                                   guidance={"unpark_factor": 3.5471917638733252}),   # ZeroDivisionError
+    "no_boundary_layer": _found(control={"phi_z": 0, "s_r": 0.0}),                    # ZeroDivisionError
+}
+
+
+@pytest.mark.parametrize("name", sorted(REGRESSIONS))
+def test_examples_the_generator_found_are_refused(name):
+    assert validate_or_run(REGRESSIONS[name]) == "refused"
+
+
 FAST = settings(max_examples=12, deadline=None, derandomize=True, database=None,
                 suppress_health_check=[HealthCheck.too_slow])
 

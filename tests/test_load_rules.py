@@ -44,6 +44,12 @@ CASES = {
     "plant_negative_mass": (_with("plant", "m = -5454.54"), "plant", "m"),
     "plant_no_hull_span": (_with("plant", "x_nose = -3.0"), "plant", "x_nose"),
     "plant_singular_mass_matrix": (_with("plant", "X_udot = 0.5"), "plant", "mass matrix"),
+    "plant_huge_length": (_with("plant", "L = 1e300"), "plant", "overflow"),
+    "plant_no_propeller_gain": (_with("plant", "k_prop = 0.0"), "plant", "k_prop"),
+    "process_noise_speed_ref_underflows": (_with("process_noise", "speed_ref_mps = 5e-324"),
+                                           "process_noise", "speed_ref_mps"),
+    "control_no_boundary_layer": (_with("control", "phi_z = 0"), "control", "phi_z"),
+    "control_no_drag": (_with("control", "C_d = 0.0"), "control", "C_d"),
 }
 
 

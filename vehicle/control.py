@@ -68,6 +68,11 @@ class ControllerGains:
     def __post_init__(self) -> None:
         if not (isinstance(self.u_astern, (int, float)) and 0.0 < self.u_astern < math.inf):
             raise ValueError(f"ControllerGains.u_astern must be a positive finite speed (m/s), got {self.u_astern!r}")
+        # eqs. 41-45 divide by the boundary-layer widths and (eq. 41) by alpha ~ C_d (issue 25)
+        for name in ("phi_u", "phi_r", "phi_z", "C_d"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and 0.0 < v < math.inf):
+                raise ValueError(f"ControllerGains.{name} must be a positive finite number, got {v!r}")
 
 
 def astern_limit(u: float, gains: ControllerGains, plant_params: AUVParams) -> float:

@@ -426,7 +426,8 @@ def _precompute(p: AUVParams) -> types.SimpleNamespace:
 
 
 MAX_PRIME_COEFFICIENT = 10.0   # sanity bound on |non-dimensional coefficient| (Table 1's largest: 0.24)
-_POSITIVE = ("rho", "g", "m", "W", "B", "L", "I_x", "I_y", "I_z", "C_t0", "h", "b", "n_max", "delta_max")
+_POSITIVE = ("rho", "g", "m", "W", "B", "L", "I_x", "I_y", "I_z", "C_t0", "k_prop", "h", "b", "n_max",
+             "delta_max")
 
 
 def plant_problem(p: AUVParams) -> str | None:
@@ -452,13 +453,16 @@ def plant_problem(p: AUVParams) -> str | None:
             if not abs(v) <= MAX_PRIME_COEFFICIENT:
                 return f"{f.name} = {v!r} is beyond the sanity bound +-{MAX_PRIME_COEFFICIENT} of a prime coefficient"
     with np.errstate(all="ignore"):
-        M = p.mass_matrix
+        try:
+            M = p.mass_matrix
+        except OverflowError:
+            return "the mass matrix (rho L^5 ...) would overflow: a size or density is far too large"
         if not (np.all(np.isfinite(M)) and np.all(np.diag(M) > 0) and np.linalg.cond(M) < 1e12):
             return ("the mass matrix (rigid body + added mass, eqs. 31-36) must have a positive "
                     "diagonal and be invertible (condition number < 1e12)")
         try:
             c = p.consts
-        except (ArithmeticError, np.linalg.LinAlgError) as exc:
+        except (ArithmeticError, ValueError, np.linalg.LinAlgError) as exc:
             return f"the plant's constants cannot be computed ({type(exc).__name__})"
         for name, v in vars(c).items():
             if isinstance(v, (float, int, np.ndarray)) and not np.all(np.isfinite(v)):

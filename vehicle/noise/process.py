@@ -42,6 +42,9 @@ _R_V_PRINTED = (   # eq. 79 as printed (row 5 col 3 is 0.03, row 3 col 5 is 0.00
 _N_V = (0.2, 0.2, 0.2, np.pi / 36, np.pi / 36, np.pi / 36)   # eq. 80
 
 
+MIN_SPEED_REF = 1e-3   # m/s: a smaller reference speed squares to (nearly) zero
+
+
 @dataclass(frozen=True, kw_only=True)
 class ProcessNoiseParams:
     covariance: tuple[tuple[float, ...], ...] = param(
@@ -75,6 +78,8 @@ class ProcessNoiseParams:
             raise ValueError("scale must be >= 0")
         if not self.speed_ref_mps >= 0 or not 0 <= self.rest_fraction <= 1:
             raise ValueError("speed_ref_mps must be >= 0 and rest_fraction in [0, 1]")
+        if 0 < self.speed_ref_mps < MIN_SPEED_REF:     # (speed / speed_ref)^2 would divide by 0.0
+            raise ValueError(f"speed_ref_mps must be 0 (off) or >= {MIN_SPEED_REF} m/s, got {self.speed_ref_mps!r}")
         if self.repair not in ("keep_diagonal", "clip"):
             raise ValueError("repair must be 'keep_diagonal' or 'clip'")
 
