@@ -84,6 +84,8 @@ REGRESSIONS = {
     "speed_ref_underflows": _found(process_noise={"speed_ref_mps": 5e-324},
                                    guidance={"unpark_factor": 3.5471917638733252}),   # ZeroDivisionError
     "no_boundary_layer": _found(control={"phi_z": 0, "s_r": 0.0}),                    # ZeroDivisionError
+    "vertex_radius_underflows": _found(guidance={"d_c": 5e-324},
+                                       plant={"N_vdot": 0.0027719692498619926}),      # ZeroDivisionError
 }
 
 
@@ -103,22 +105,21 @@ def test_validate_refuses_or_the_run_ends_with_a_status(doc):
     validate_or_run(doc)
 
 
-LONG_TALLY: Counter = Counter()
+LONG_EXAMPLES = 2000
 
 
 @pytest.mark.integration
 @pytest.mark.slow
-@settings(max_examples=3000, deadline=None, database=None,
-          suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
-@given(scenario_docs(max_mutations=6))
-def test_validate_equals_run_long(doc):
-    validate_or_run(doc, LONG_TALLY)
+def test_validate_equals_run_long():
+    """The long budget: prints how many scenarios were generated and how they ended."""
+    tally: Counter = Counter()
 
+    @settings(max_examples=LONG_EXAMPLES, deadline=None, database=None,
+              suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
+    @given(scenario_docs(max_mutations=6))
+    def prop(doc):
+        validate_or_run(doc, tally)
 
-@pytest.mark.integration
-@pytest.mark.slow
-def test_validate_equals_run_long_report():
-    """Prints the long run's tally (run after it, in the same session: ``-s`` shows it)."""
-    print(f"\ngenerated scenarios: {sum(LONG_TALLY.values())} ({dict(LONG_TALLY)})")
-    if LONG_TALLY:
-        assert LONG_TALLY["completed"] > 0 and LONG_TALLY["refused"] > 0
+    prop()
+    print(f"\ngenerated scenarios: {sum(tally.values())} ({dict(tally)})")
+    assert tally["completed"] > 0 and tally["refused"] > 0

@@ -50,6 +50,7 @@ CASES = {
                                            "process_noise", "speed_ref_mps"),
     "control_no_boundary_layer": (_with("control", "phi_z = 0"), "control", "phi_z"),
     "control_no_drag": (_with("control", "C_d = 0.0"), "control", "C_d"),
+    "guidance_length_squares_to_zero": (_with("guidance", "d_c = 5e-324"), "guidance", "d_c"),
 }
 
 

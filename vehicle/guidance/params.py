@@ -12,6 +12,9 @@ from dataclasses import dataclass
 from config.fields import param
 
 
+MIN_POSITIVE = 1e-6   # floor of the positive gains, lengths and limits (d_c = 5e-324 squared is 0)
+
+
 @dataclass(frozen=True, kw_only=True)
 class GuidanceParams:
     """Gains of the potential field, formation cell, command envelope and guidance sample time."""
@@ -101,8 +104,9 @@ class GuidanceParams:
                     "u_max", "udot_max", "r_max", "rdot_max", "T")
         for name in positive:
             value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and value > 0 and value < float("inf")):
-                raise ValueError(f"GuidanceParams.{name} must be a positive finite number, got {value!r}")
+            if not (isinstance(value, (int, float)) and value >= MIN_POSITIVE and value < float("inf")):
+                raise ValueError(f"GuidanceParams.{name} must be a positive finite number (>= {MIN_POSITIVE}: "
+                                 f"the fields square lengths and gains), got {value!r}")
         if not self.rotor_switch_ratio >= 1.0:
             raise ValueError(f"GuidanceParams.rotor_switch_ratio must be >= 1, got {self.rotor_switch_ratio}")
         for name in ("A_r", "rotor_group_gap", "hold_speed", "safety_radius", "u_min", "rotor_align_tol", "damping", "turn_speed",
