@@ -86,6 +86,11 @@ REGRESSIONS = {
     "no_boundary_layer": _found(control={"phi_z": 0, "s_r": 0.0}),                    # ZeroDivisionError
     "vertex_radius_underflows": _found(guidance={"d_c": 5e-324},
                                        plant={"N_vdot": 0.0027719692498619926}),      # ZeroDivisionError
+    "gate_squares_to_overflow": _found(guidance={"hold_speed": 1e300, "park_force": 0.0,
+                                                 "waypoint_group_radius": 0.0},
+                                       clock={"tick_s": 0.2, "plant_dt_s": 0.05},
+                                       channel={"mac": "poll", "tdma_guard_s": 1.0},
+                                       estimator={"gate_sigma": 1e300}),              # OverflowError
 }
 
 

@@ -67,6 +67,9 @@ def _vec_or_mat(value: Any, name: str) -> np.ndarray:
     return A
 
 
+MAX_GATE_SIGMA = 1e6
+
+
 @dataclass(frozen=True, kw_only=True)
 class UKFParams:
     alpha: float = param(0.7, "-", "Table 2, 0.1", "spread of the sigma points (0 < alpha <= 1)")
@@ -89,8 +92,8 @@ class UKFParams:
     def __post_init__(self) -> None:
         if not 0 < self.alpha <= 1:
             raise ValueError("alpha must be in (0, 1]")
-        if not self.gate_sigma > 0:
-            raise ValueError("gate_sigma must be > 0")
+        if not 0 < self.gate_sigma <= MAX_GATE_SIGMA:     # the update squares it (issue 25: 1e300 overflowed)
+            raise ValueError(f"gate_sigma must be in (0, {MAX_GATE_SIGMA:g}] (a gate that wide never rejects)")
         if self.substeps < 1 or self.gate_release < 0:
             raise ValueError("substeps must be >= 1 and gate_release >= 0")
         lam = self.alpha ** 2 * (N_STATES + self.kappa) - N_STATES
