@@ -86,6 +86,8 @@ REGRESSIONS = {
     "no_boundary_layer": _found(control={"phi_z": 0, "s_r": 0.0}),                    # ZeroDivisionError
     "vertex_radius_underflows": _found(guidance={"d_c": 5e-324},
                                        plant={"N_vdot": 0.0027719692498619926}),      # ZeroDivisionError
+    "propeller_gain_squares_to_zero": _found(plant={"k_prop": 1e-300, "B": 1e-300},
+                                             control={"k_q": -5.143}),                # ZeroDivisionError
     "gate_squares_to_overflow": _found(guidance={"hold_speed": 1e300, "park_force": 0.0,
                                                  "waypoint_group_radius": 0.0},
                                        clock={"tick_s": 0.2, "plant_dt_s": 0.05},

@@ -46,6 +46,7 @@ CASES = {
     "plant_singular_mass_matrix": (_with("plant", "X_udot = 0.5"), "plant", "mass matrix"),
     "plant_huge_length": (_with("plant", "L = 1e300"), "plant", "overflow"),
     "plant_no_propeller_gain": (_with("plant", "k_prop = 0.0"), "plant", "k_prop"),
+    "plant_propeller_gain_squares_to_zero": (_with("plant", "k_prop = 1e-300"), "plant", "k_prop"),
     "process_noise_speed_ref_underflows": (_with("process_noise", "speed_ref_mps = 5e-324"),
                                            "process_noise", "speed_ref_mps"),
     "control_no_boundary_layer": (_with("control", "phi_z = 0"), "control", "phi_z"),

@@ -425,6 +425,7 @@ def _precompute(p: AUVParams) -> types.SimpleNamespace:
     )
 
 
+MIN_POSITIVE = 1e-6            # floor of the positive sizes (k_prop = 1e-300 squared to 0 in eq. 41)
 MAX_PRIME_COEFFICIENT = 10.0   # sanity bound on |non-dimensional coefficient| (Table 1's largest: 0.24)
 _POSITIVE = ("rho", "g", "m", "W", "B", "L", "I_x", "I_y", "I_z", "C_t0", "k_prop", "h", "b", "n_max",
              "delta_max")
@@ -433,14 +434,14 @@ _POSITIVE = ("rho", "g", "m", "W", "B", "L", "I_x", "I_y", "I_z", "C_t0", "k_pro
 def plant_problem(p: AUVParams) -> str | None:
     """The first reason why the plant of ``p`` cannot be integrated, or None (issue 25: refused when
     the scenario loads, not by a ZeroDivisionError or an overflow in the first sample):
-    the physical sizes are positive, the hull spans x_tail < x_nose, the propeller thrust
+    the physical sizes are positive (>= MIN_POSITIVE), the hull spans x_tail < x_nose, the propeller thrust
     coefficient is positive (eq. 39 divides by sqrt(1 + C_t0 L^2 / 2) - 1), the prime coefficients
     are within +-MAX_PRIME_COEFFICIENT (a sanity bound: the chapter's are below 0.25), the mass
     matrix (rigid body + added mass) has a positive diagonal and is well conditioned, and every
     derived constant is finite."""
     for name in _POSITIVE:
-        if not getattr(p, name) > 0:
-            return f"{name} must be > 0, got {getattr(p, name)!r}"
+        if not getattr(p, name) >= MIN_POSITIVE:
+            return f"{name} must be >= {MIN_POSITIVE} (positive; the plant squares it), got {getattr(p, name)!r}"
     if not p.x_tail < p.x_nose:
         return f"x_nose ({p.x_nose}) must be ahead of x_tail ({p.x_tail})"
     if not 1 <= p.n_quad <= 256:
