@@ -121,7 +121,9 @@ def test_validate_equals_run_long():
     """The long budget: prints how many scenarios were generated and how they ended."""
     tally: Counter = Counter()
 
-    @settings(max_examples=LONG_EXAMPLES, deadline=None, database=None,
+    # derandomized: the suite is reproducible; explore further with other seeds
+    # (``pytest --hypothesis-seed=N`` after removing derandomize) and keep what fails as a regression
+    @settings(max_examples=LONG_EXAMPLES, deadline=None, database=None, derandomize=True,
               suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
     @given(scenario_docs(max_mutations=6))
     def prop(doc):
