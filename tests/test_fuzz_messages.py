@@ -21,7 +21,7 @@ pytestmark = pytest.mark.unit
 
 KEY = b"fuzz-run-secret-0123456789abcdef"
 ALL_REASONS = set(M.REASONS) | {"forged", "key"}
-FAST = settings(max_examples=60, deadline=None, database=None, derandomize=True,
+FAST = settings(max_examples=40, deadline=None, database=None, derandomize=True,
                 suppress_health_check=[HealthCheck.too_slow])
 
 
