@@ -89,7 +89,8 @@ def test_relayed_bytes_are_validated_and_every_drop_counted(data):
 
 
 @pytest.mark.slow
-@settings(max_examples=5000, deadline=None, database=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=5000, deadline=None, database=None, derandomize=True,
+          suppress_health_check=[HealthCheck.too_slow])
 @given(st.data())
 def test_mutated_messages_long(data):
     test_a_mutated_message_is_dropped_by_reason_or_equal_to_what_its_sender_signed.hypothesis.inner_test(data)
