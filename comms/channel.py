@@ -34,6 +34,7 @@ MACS = ("broadcast", "tdma", "poll", "event")
 BROADCAST_PHASES = ("aligned", "random")
 DRAWS_PER_CALL = 3  # [chain step / Bernoulli loss, unused-or-loss, jitter]
 _EPS_T = 1e-9       # tolerance on schedule comparisons (sums of float time steps)
+MAX_WIND_MPS = 100.0
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -139,6 +140,8 @@ class ChannelParams:
                              f"({self.range_m}): a sender heard is a sender that interferes")
         if self.spreading_k < 0 or self.wind_mps < 0 or not 0.0 <= self.shipping <= 1.0:
             raise ValueError("spreading_k and wind_mps must be >= 0 and shipping in [0, 1]")
+        if self.wind_mps > MAX_WIND_MPS:    # the Wenz wind term 10^(7.5 sqrt(w)/10) overflows far beyond
+            raise ValueError(f"wind_mps must be <= {MAX_WIND_MPS:g} m/s (a hurricane is ~70), got {self.wind_mps!r}")
         for name in ("tdma_guard_s", "tdma_max_range_m", "poll_sigma_m", "event_threshold_m",
                      "event_max_silence_s"):
             v = getattr(self, name)

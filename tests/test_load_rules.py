@@ -52,6 +52,7 @@ CASES = {
     "control_no_boundary_layer": (_with("control", "phi_z = 0"), "control", "phi_z"),
     "control_no_drag": (_with("control", "C_d = 0.0"), "control", "C_d"),
     "guidance_length_squares_to_zero": (_with("guidance", "d_c = 5e-324"), "guidance", "d_c"),
+    "channel_wind_overflows_the_noise_model": (_with("channel", "wind_mps = 1e300"), "channel", "wind_mps"),
     "estimator_gate_squares_to_overflow": (_with("estimator", "gate_sigma = 1e300"), "estimator", "gate_sigma"),
 }
 
