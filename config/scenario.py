@@ -30,6 +30,7 @@ from typing import Any
 
 import numpy as np
 
+from comms.acoustic.rules import channel_problems
 from comms.channel import ChannelParams
 from comms.obstacles import Obstacle, obstacle_from_dict
 from comms.ocean.sonar import SonarParams
@@ -140,11 +141,13 @@ FAULT_KINDS = ("sensor", "modem_outage", "partition")
 class FaultSpec:
     kind: str = param("sensor", "-", "issues 6, 12",
                       '"sensor" (forced sensor fault), "modem_outage" (a vehicle\'s modem off), '
-                      '"partition" (two groups cannot hear each other)')
+                      '"partition" (two groups cannot hear each other)',
+                      choices=FAULT_KINDS)
     vehicle: int = param(0, "-", "issues 6, 12", "vehicle whose sensors fault / whose modem is out")
     channels: tuple[str, ...] = param(("x", "y"), "-", "issue 6",
                                       f"measurement channels forced to the fault state, of {STATE_NAMES}")
-    direction: str = param("both", "-", "issue 12", 'modem_outage: "tx", "rx" or "both"')
+    direction: str = param("both", "-", "issue 12", 'modem_outage: "tx", "rx" or "both"',
+                           choices=("tx", "rx", "both"))
     groups: tuple[tuple[int, ...], ...] = param((), "-", "issue 12",
                                                 "partition: two disjoint lists of vehicle ids")
     start_s: float = param(0.0, "s", "issue 6", "start of the fault window (sim time)")
@@ -366,6 +369,9 @@ class Scenario:
                      f"boundary after it ends, so a longer tick adds latency")
             if max(ids) > 255:
                 fail("vehicles", "the acoustic payload carries vehicle ids 0..255")
+        # the MACs' slot rule and the modem's frame limit (issue 25: checked here, not at start-up)
+        for key, problem in channel_problems(self.channel, T, intent=self.peers.predictor == "intent"):
+            fail(key, problem)
         # geometric sanity: nothing may start inside an obstacle, the way-point must be free
         wp = np.asarray(self.mission.waypoint, float)
         for i, ob in enumerate(self.obstacles):
