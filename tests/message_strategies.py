@@ -50,6 +50,12 @@ def _obstacle(draw) -> dict[str, Any]:
     return out
 
 
+def _contact() -> st.SearchStrategy:
+    """One sonar contact: (t >= 0, range >= 0, bearing in [-pi, pi], elevation, intensity)."""
+    return st.tuples(st.floats(0.0, 1e6), st.floats(0.0, 1e3), st.floats(-math.pi, math.pi),
+                     st.floats(-math.pi / 2, math.pi / 2), FINITE).map(list)
+
+
 def value_of(spec: Any) -> st.SearchStrategy:
     """Valid wire values of one field, from its spec object."""
     if isinstance(spec, M._Int):
@@ -78,6 +84,8 @@ def value_of(spec: Any) -> st.SearchStrategy:
         return st.booleans()
     if isinstance(spec, M._Obstacles):
         return st.lists(_obstacle(), max_size=4)
+    if isinstance(spec, M._Contacts):
+        return st.lists(_contact(), max_size=6)
     raise TypeError(f"no strategy for spec {spec!r}: add one (a new field kind in comms/messages.py)")
 
 
