@@ -127,13 +127,15 @@ def namespace_for(params: ZenohParams, run_id: str) -> str:
 
 
 def config_dict(params: ZenohParams, *, role: str, endpoint: str, run_id: str, zid: str | None = None,
-                members: list[str] | None = None) -> dict[str, Any]:
+                members: list[str] | None = None, connect: tuple[str, ...] = ()) -> dict[str, Any]:
     """The settings :func:`build_config` applies: config key path -> JSON value (for tests/logs;
     contains the password's *environment variable name*, never the password).
 
     ``zid`` sets the session's zenoh id (fleet members derive theirs from the run secret,
     :func:`comms.monitor.member_zid`); ``members`` (router only) turns on the access control that
-    admits only those ids to the fleet keys (:func:`comms.monitor.access_control`)."""
+    admits only those ids to the fleet keys (:func:`comms.monitor.access_control`); ``connect``
+    (router only) the endpoints of other routers this one links to (a fleet over several hosts:
+    with mTLS it presents its own certificate, and fails to open when a link is refused)."""
     if role not in ROLES:
         raise ValueError(f"role must be one of {ROLES}, got {role!r}")
     _check_endpoint(endpoint, params)
@@ -146,6 +148,8 @@ def config_dict(params: ZenohParams, *, role: str, endpoint: str, run_id: str, z
     }
     if zid is not None:
         s["id"] = zid
+    if connect and role != "router":
+        raise ValueError("only a router links to other routers (connect)")
     if members is not None:
         if role != "router":
             raise ValueError("only the router enforces fleet membership")
@@ -154,7 +158,12 @@ def config_dict(params: ZenohParams, *, role: str, endpoint: str, run_id: str, z
     tls = "transport/link/tls/"
     if role == "router":
         s["listen/endpoints"] = [endpoint]
-        s["connect/endpoints"] = []
+        s["connect/endpoints"] = list(connect)
+        for other in connect:
+            _check_endpoint(other, params)
+        if connect:
+            s["connect/timeout_ms"] = max(params.connect_timeout_ms, 1)
+            s["connect/exit_on_failure"] = True
         s["scouting/delay"] = 0  # nothing to scout: open in ~2 ms instead of 500 ms
         if params.tls_cert:
             s[tls + "listen_certificate"] = params.tls_cert
@@ -162,6 +171,9 @@ def config_dict(params: ZenohParams, *, role: str, endpoint: str, run_id: str, z
         if params.mtls:
             s[tls + "enable_mtls"] = True
             s[tls + "root_ca_certificate"] = params.tls_root_ca
+            if connect:
+                s[tls + "connect_certificate"] = params.tls_cert
+                s[tls + "connect_private_key"] = params.tls_key
         if params.dictionary_file:
             s["transport/auth/usrpwd/dictionary_file"] = params.dictionary_file
     else:
@@ -183,7 +195,7 @@ def config_dict(params: ZenohParams, *, role: str, endpoint: str, run_id: str, z
 
 
 def build_config(params: ZenohParams, *, role: str, endpoint: str, run_id: str, zid: str | None = None,
-                 members: list[str] | None = None):
+                 members: list[str] | None = None, connect: tuple[str, ...] = ()):
     """The ``zenoh.Config`` of one process of run ``run_id``.
 
     ``role`` "router" listens on ``endpoint`` (the world); "client" connects to it (a vehicle).
@@ -192,7 +204,8 @@ def build_config(params: ZenohParams, *, role: str, endpoint: str, run_id: str, 
     """
     import zenoh  # imported here so that pure modules importing comms do not need zenoh
 
-    settings = config_dict(params, role=role, endpoint=endpoint, run_id=run_id, zid=zid, members=members)
+    settings = config_dict(params, role=role, endpoint=endpoint, run_id=run_id, zid=zid, members=members,
+                           connect=connect)
     conf = zenoh.Config()
     for key, value in settings.items():
         if isinstance(value, dict) and "env" in value:

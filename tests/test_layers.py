@@ -19,7 +19,7 @@ ROOT = Path(__file__).resolve().parent.parent
 LAYERS = {"config": 0, "comms": 1, "vehicle": 2, "world": 3, "auvfleet": 4}
 COMPOSITION_ROOTS = {"config/scenario.py"}
 ZENOH_ALLOWED = {"comms/session.py", "comms/zenoh_config.py", "comms/shell.py", "vehicle/node.py",
-                 "world/node.py", "world/interop/ros2_live.py"}
+                 "world/node.py", "world/interop/ros2_live.py", "world/runtime/hostrouter.py"}
 
 
 def modules() -> list[Path]:
