@@ -34,7 +34,8 @@ class WorldNode(ProcessShell):
     role = "world"
 
     def __init__(self, scenario, *, endpoint: str, run_id: str, run_dir: Path,
-                 secret: bytes | None, join_s: float = 60.0, progress_every_s: float = 1.0) -> None:
+                 secret: bytes | None, join_s: float = 60.0, progress_every_s: float = 1.0,
+                 routers: int = 0) -> None:
         self.folder = RunFolder(run_dir)
         log = LogWriter(self.folder.world_log, scenario.logging)
         super().__init__(zenoh_params=scenario.zenoh, endpoint=endpoint, run_id=run_id, secret=secret,
@@ -42,6 +43,7 @@ class WorldNode(ProcessShell):
         self.sc = scenario
         self.run_dir = Path(run_dir)
         self.join_s = join_s
+        self.routers = routers                   # host routers linked to this one (a fleet over hosts)
         self.progress_every_s = progress_every_s
         self.core = WorldCore(scenario, log=self.log.write)
         self.joined: set[int] = set()
@@ -59,7 +61,8 @@ class WorldNode(ProcessShell):
         """The vehicles of the scenario, plus one diagnostic ``tool`` seat for a holder of the secret
         (fault-injection tests, debugging); everyone else sees only the monitor keys."""
         return [member_zid(self.secret, self.run_id, "vehicle", vid) for vid in self.sc.ids] + \
-            [member_zid(self.secret, self.run_id, "tool", 0)]
+            [member_zid(self.secret, self.run_id, "tool", 0)] + \
+            [member_zid(self.secret, self.run_id, "router", i) for i in range(1, self.routers + 1)]
 
     # -- MOOS-style hooks --------------------------------------------------------------------
     def on_startup(self) -> None:

@@ -2,6 +2,8 @@
 
   auvfleet run SCENARIO [--seed N] [--out DIR] [--inprocess] [--no-report] [--quiet] [--live [--port P]]
                         [--foxglove] [--ros2 [--domain N] [--ros2-router ENDPOINT]]
+  auvfleet run SCENARIO --cluster tcp://SCHEDULER:8786 [--certs DIR] [--ship]   (world/runtime/placement.py)
+  auvfleet certs OUTDIR --host ADDRESS [--host ADDRESS ...] [--days N]           (world/runtime/certs.py)
   auvfleet report RUN_DIR
   auvfleet view RUN_DIR [--out FILE.html] [--mp4 FILE] [--gif FILE] [--dt S] [--foxglove [--port P]]
   auvfleet export RUN_DIR [--mcap FILE.mcap] [--rosbag2 DIR] [--parquet DIR] [--force]   (world/interop/cli.py)
@@ -41,14 +43,21 @@ def cmd_run(args) -> int:
     from world.runtime.launcher import default_run_dir
     run_dir = Path(args.out) if args.out else default_run_dir(scenario)
     print(f"auvfleet: {scenario.run.name}, seed {scenario.seed}, {len(scenario.vehicles)} vehicles, "
-          f"{'in-process' if args.inprocess else 'one process per vehicle over zenoh'} -> {run_dir}",
+          f"{'in-process' if args.inprocess else 'one process per vehicle over zenoh'}"
+          f"{f' on the Dask cluster {args.cluster}' if args.cluster else ''} -> {run_dir}",
           file=sys.stderr)
     def runner(sc, rd):
+        if args.cluster:
+            from world.runtime.placement import run_on_cluster
+            return run_on_cluster(sc, rd, args.cluster, certs=args.certs, quiet=args.quiet)
         if args.inprocess:
             return run_inprocess_cli(sc, rd, quiet=args.quiet)
         from world.runtime.launcher import launch
         return launch(sc, rd, quiet=args.quiet)
 
+    if args.cluster and (args.inprocess or args.live):
+        print("error: --cluster runs a process fleet on Dask workers (no --inprocess, no --live)", file=sys.stderr)
+        return 2
     if args.live and args.live_source == "monitor" and args.inprocess:
         print("error: --live-source monitor needs a zenoh fleet (not --inprocess)", file=sys.stderr)
         return 2
@@ -215,8 +224,15 @@ def main(argv: list[str] | None = None) -> int:
                         "logs (auto with --inprocess)")
     p.add_argument("--live-hold", type=float, default=0.0,
                    help="--live: keep serving this many seconds after the run (the page keeps its data anyway)")
+    p.add_argument("--cluster", default=None, metavar="tcp://SCHEDULER:8786",
+                   help="place the world and the vehicles on the workers of a Dask cluster (mTLS between hosts)")
+    p.add_argument("--certs", default=None, metavar="DIR",
+                   help="--cluster: the hosts' certificate folder (auvfleet certs), where AUVFLEET_CERTS is unset")
+    p.add_argument("--ship", action="store_true", help="--cluster: ship the run folder back (always done)")
     add_run_args(p)
     p.set_defaults(fn=cmd_run)
+    from world.runtime.certs import add_certs_parser
+    add_certs_parser(sub)
     p = sub.add_parser("view", help="write the interactive replay (HTML) or a video of a run")
     p.add_argument("run_dir")
     p.add_argument("--out", default=None, help="HTML file (default RUN_DIR/view.html)")
@@ -266,8 +282,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     except Exception as exc:
+        from world.runtime.cluster import ClusterUnavailable
         from world.runtime.launcher import RunDirInUse
-        if isinstance(exc, RunDirInUse):
+        if isinstance(exc, (RunDirInUse, ClusterUnavailable)):
             print(f"error: {exc}", file=sys.stderr)
             return 2
         raise

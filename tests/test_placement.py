@@ -1,0 +1,59 @@
+"""``auvfleet run --cluster``: one fleet placed over the workers of a Dask LocalCluster on loopback
+(world/runtime/placement.py): the world on worker 0, a host router per other worker linked with mTLS,
+vehicles dealt over the workers; the trajectories equal the in-process run bit for bit, the run
+folder comes back whole, and a host without the fleet's certificate is refused in one line."""
+from __future__ import annotations
+
+import pytest
+
+from tests.fleet_util import max_difference, trajectories
+from world.runtime.placement import deal
+
+pytest.importorskip("distributed")
+pytest.importorskip("cryptography")
+
+
+@pytest.mark.unit
+def test_vehicles_are_dealt_round_robin():
+    assert deal([0, 1, 2, 3, 4], 3) == [[0, 3], [1, 4], [2]]
+    assert deal([7], 2) == [[7], []]
+
+
+@pytest.fixture(scope="module")
+def local_cluster():
+    from distributed import LocalCluster
+    with LocalCluster(n_workers=3, threads_per_worker=1, processes=True, host="127.0.0.1",
+                      dashboard_address=None, silence_logs=40) as cluster:
+        yield cluster
+
+
+@pytest.mark.system
+@pytest.mark.slow
+def test_a_fleet_over_three_workers_equals_the_in_process_run(tmp_path, local_cluster):
+    import auvfleet
+    from world.runtime.certs import make_certs
+    from world.runtime.placement import run_on_cluster
+    certs = make_certs(tmp_path / "certs", ["127.0.0.1"])["127.0.0.1"]
+    sc = auvfleet.load_scenario("sim1", overrides={"world": {"t_max_s": 6.0}})
+    rec = run_on_cluster(sc, tmp_path / "c", local_cluster.scheduler_address, certs=str(certs), quiet=True)
+    assert rec["status"] == "completed", rec
+    assert rec["mode"] == "cluster" and len(rec["hosts"]) == 3
+    assert sorted(v for h in rec["hosts"].values() for v in h["vehicles"]) == sorted(sc.ids)
+    assert rec["deaths"] == [] and all(code == 0 for code in rec["exit_codes"].values()), rec["exit_codes"]
+    assert {"world", "router-1", "router-2"} <= set(rec["exit_codes"])
+    assert auvfleet.run(sc, out=tmp_path / "i").status == "completed"
+    assert max_difference(trajectories(tmp_path / "c"), trajectories(tmp_path / "i")) == 0.0
+
+
+@pytest.mark.system
+@pytest.mark.slow
+def test_a_host_without_the_fleets_certificate_is_refused(tmp_path, local_cluster):
+    import auvfleet
+    from world.runtime.certs import make_certs
+    from world.runtime.placement import run_on_cluster
+    certs = make_certs(tmp_path / "certs", ["127.0.0.1"])["127.0.0.1"]
+    sc = auvfleet.load_scenario("sim1", overrides={"world": {"t_max_s": 4.0}})
+    # the folder exists but holds no certificate: every host refuses to start without one
+    rec = run_on_cluster(sc, tmp_path / "none", local_cluster.scheduler_address, certs=str(tmp_path), quiet=True)
+    assert rec["status"] == "failed" and "no fleet certificate" in rec["reason"], rec
+    assert certs.is_dir()
