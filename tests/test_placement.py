@@ -57,3 +57,57 @@ def test_a_host_without_the_fleets_certificate_is_refused(tmp_path, local_cluste
     rec = run_on_cluster(sc, tmp_path / "none", local_cluster.scheduler_address, certs=str(tmp_path), quiet=True)
     assert rec["status"] == "failed" and "no fleet certificate" in rec["reason"], rec
     assert certs.is_dir()
+
+
+def _pids_with(*needles: bytes) -> list[int]:
+    import os
+    out = []
+    for d in os.listdir("/proc"):
+        if d.isdigit():
+            try:
+                argv = open(f"/proc/{d}/cmdline", "rb").read()
+            except OSError:
+                continue
+            if all(n in argv for n in needles):
+                out.append(int(d))
+    return out
+
+
+@pytest.mark.system
+@pytest.mark.slow
+@pytest.mark.parametrize("victim", ["router", "worker"])
+def test_a_router_or_worker_lost_mid_run_fails_the_run_in_one_line(tmp_path, local_cluster, victim):
+    """SIGKILL the router of host 1 (or the Dask worker process that holds it) once the fleet ticks:
+    the run fails with one line naming it, and none of that run's processes is left."""
+    import json
+    import os
+    import signal
+
+    import auvfleet
+    from world.runtime.certs import make_certs
+    from world.runtime.placement import run_on_cluster
+    certs = make_certs(tmp_path / "certs", ["127.0.0.1"])["127.0.0.1"]
+    sc = auvfleet.load_scenario("sim1", overrides={"world": {"t_max_s": 40.0},
+                                                   "clock": {"mode": "realtime", "time_warp": 4.0}})
+    out = tmp_path / "c"
+    killed: list[int] = []
+
+    def on_event(ev):
+        if killed or ev.get("event") != "progress" or ev["t"] < 3.0:
+            return
+        run_id = json.loads((out / "run.json").read_text())["run_id"].encode()
+        routers = _pids_with(b"world.runtime.hostrouter", run_id, b"--index\x001\x00")
+        assert len(routers) == 1
+        pid = routers[0]
+        if victim == "worker":
+            pid = int(open(f"/proc/{pid}/stat").read().rsplit(")", 1)[1].split()[1])   # its parent
+        os.kill(pid, signal.SIGKILL)
+        killed.append(pid)
+    rec = run_on_cluster(sc, out, local_cluster.scheduler_address, certs=str(certs), quiet=True, on_event=on_event)
+    assert killed
+    assert rec["status"] == "failed", rec
+    if victim == "router":
+        assert rec["reason"] == "the router of host 127.0.0.1 died (killed by SIGKILL) with vehicles running"
+    else:
+        assert "was lost mid-run" in rec["reason"] and "Dask worker" in rec["reason"], rec["reason"]
+    assert _pids_with(rec["run_id"].encode()) == []
