@@ -111,3 +111,45 @@ def test_a_router_or_worker_lost_mid_run_fails_the_run_in_one_line(tmp_path, loc
     else:
         assert "was lost mid-run" in rec["reason"] and "Dask worker" in rec["reason"], rec["reason"]
     assert _pids_with(rec["run_id"].encode()) == []
+
+
+@pytest.mark.system
+@pytest.mark.slow
+def test_a_vehicle_that_ends_before_the_start_fails_the_run_in_one_line(tmp_path, local_cluster):
+    """Vehicle 1 (on the second worker) is SIGKILLed as soon as its process exists, before it could
+    join: the run fails with one line naming it (from its host, not the world's join timeout)."""
+    import os
+    import signal
+    import threading
+    import time
+
+    import auvfleet
+    from world.runtime.certs import make_certs
+    from world.runtime.placement import run_on_cluster
+    certs = make_certs(tmp_path / "certs", ["127.0.0.1"])["127.0.0.1"]
+    sc = auvfleet.load_scenario("sim1", overrides={"world": {"t_max_s": 6.0}})
+    out = tmp_path / "c"
+    killed: list[int] = []
+
+    def killer():
+        deadline = time.monotonic() + 120
+        while not killed and time.monotonic() < deadline:
+            try:
+                import json
+                run_id = json.loads((out / "run.json").read_text())["run_id"].encode()
+            except (OSError, ValueError):
+                time.sleep(0.01)
+                continue
+            pids = _pids_with(b"-m\x00vehicle\x00", run_id, b"--id\x001\x00")
+            if pids:
+                os.kill(pids[0], signal.SIGKILL)
+                killed.append(pids[0])
+            time.sleep(0.005)
+    th = threading.Thread(target=killer, daemon=True)
+    th.start()
+    rec = run_on_cluster(sc, out, local_cluster.scheduler_address, certs=str(certs), quiet=True)
+    th.join(5)
+    assert killed
+    assert rec["status"] == "failed"
+    assert rec["reason"].startswith("vehicle-1 on host 127.0.0.1 ended before the start (killed by SIGKILL)"), rec
+    assert _pids_with(rec["run_id"].encode()) == []

@@ -131,7 +131,19 @@ def _unpack(data: bytes, run_dir: Path) -> None:
 
 
 def _names(run_id: str) -> dict[str, str]:
-    return {k: f"auvfleet-{run_id}-{k}" for k in ("world", "events", "abort")}
+    return {k: f"auvfleet-{run_id}-{k}" for k in ("world", "events", "abort", "started")}
+
+
+def _early_exit(sup, folder: Path, host: str, skip: str) -> str | None:
+    """One line for a vehicle of this host that ended before the fleet's start (a start-up failure)."""
+    from world.runtime.outcome import describe_exit
+    sup.poll()
+    for name, c in sup.children.items():
+        if name != skip and name.startswith("vehicle-") and c.returncode is not None:
+            said = RunFolder(folder).last_line(RunFolder(folder).stderr(name))
+            return (f"{name} on host {host} ended before the start ({describe_exit(c.returncode)})"
+                    + (f": {said}" if said else ""))
+    return None
 
 
 def _env(secret_hex: str) -> dict:
@@ -200,14 +212,22 @@ def world_task(scenario_toml: str, run_id: str, secret_hex: str, vids: list[int]
         Variable(names["world"]).set(endpoint)
         for vid in vids:
             sup.start_vehicle(f"vehicle-{vid}", [*common, "--id", str(vid), "--endpoint", endpoint])
+        started = False
         while world.proc.poll() is None:
             try:
                 ev = sup.events.get(timeout=POLL_S)
                 if ev.get("event") in ("progress", "started", "death", "end"):
                     ev["host"] = host
                     events.put(ev)
+                if ev.get("event") == "started":
+                    started = True
+                    Variable(names["started"]).set(1)
             except queue.Empty:
                 pass
+            if not started:
+                error = _early_exit(sup, folder, host, "world")
+                if error:
+                    break
             if abort.is_set():
                 error = "aborted"
                 break
@@ -272,8 +292,16 @@ def host_task(scenario_toml: str, run_id: str, secret_hex: str, index: int, vids
         common = ["--scenario", str(resolved), "--run-dir", str(folder), "--run-id", run_id]
         for vid in vids:
             sup.start_vehicle(f"vehicle-{vid}", [*common, "--id", str(vid), "--endpoint", listen])
+        started = False
         while True:
             sup.poll()
+            if not started:
+                try:
+                    started = Variable(names["started"]).get(timeout=0.01) == 1
+                except Exception:
+                    error = _early_exit(sup, folder, host, rname)
+                    if error:
+                        break
             vehicles = [c for n, c in sup.children.items() if n != rname]
             if all(c.returncode is not None for c in vehicles):
                 break
@@ -407,7 +435,8 @@ def run_on_cluster(scenario, run_dir: Path, cluster: str, *, certs: str | None =
                         client.cancel([s.future])
                         s.result = {"host": _host_of(s.worker), "worker": s.worker, "archive": None,
                                     "error": "stopped"}
-            distributed.Variable(names["world"], client=client).delete()
+            for v in ("world", "started"):
+                distributed.Variable(names[v], client=client).delete()
         finally:
             client.close()
     exit_codes: dict = {}
