@@ -70,8 +70,9 @@ def main(argv: list[str] | None = None) -> int:
     try:
         session = zenoh.open(conf)
     except Exception as exc:
+        said = str(exc).replace("\n", " ").split(" at /", 1)[0]     # zenoh appends its source location
         print(f"router {args.index}: refused: the link to the world's router {args.connect} did not open "
-              f"(certificate not accepted, or nothing listening): {exc}".replace("\n", " "), file=sys.stderr)
+              f"(certificate not accepted, or nothing listening): {said}", file=sys.stderr)
         return EXIT_REFUSED
     with session:
         world_key = keys.alive("world", 0)
