@@ -13,7 +13,7 @@ STAMP := $(VENV)/.installed
 $(STAMP): pyproject.toml
 	$(PY) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
-	$(BIN)/pip install --quiet -e '.[test,dev,video,browser,cluster,interop,certs,ocean]'
+	$(BIN)/pip install --quiet -e '.[test,dev,video,browser,cluster,interop,ocean]'
 	$(BIN)/auvfleet kernels
 	touch $(STAMP)
 

@@ -13,7 +13,6 @@
   auvfleet validate SCENARIO
   auvfleet demo [--out DIR]
   auvfleet kernels [SCENARIO]
-  auvfleet certs OUT --host H [--host H ...] [--days N] [--ca-cert F --ca-key F]
 
 SCENARIO is a path to a TOML file or the name of a built-in scenario (``sim1``, ``sim2``).
 Exit codes: 0 success, 1 the run failed, 2 bad input (config, arguments), 130 interrupted.
@@ -213,22 +212,6 @@ def cmd_kernels(args) -> int:
     return 0
 
 
-def cmd_certs(args) -> int:
-    """A fleet CA (or the user's) and one certificate + key per host for zenoh's mutual TLS."""
-    from comms.certs import CertsError, make_fleet_certs
-    try:
-        written = make_fleet_certs(Path(args.out), args.host, days=args.days,
-                                   ca_cert=Path(args.ca_cert) if args.ca_cert else None,
-                                   ca_key=Path(args.ca_key) if args.ca_key else None)
-    except CertsError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    print(f"certs: {', '.join(sorted(p.name for p in written.values()))} in {args.out} "
-          f"(keys mode 0600; [zenoh] tls_root_ca = ca.pem, tls_cert/tls_key = HOST.pem/HOST.key, mtls = true)",
-          file=sys.stderr)
-    return 0
-
-
 def cmd_demo(args) -> int:
     from vehicle.demo import run_demo
     out = Path(args.out) if args.out else Path("runs") / "demo"
@@ -313,13 +296,6 @@ def main(argv: list[str] | None = None) -> int:
     p = sub.add_parser("kernels", help="compile the numba kernels now (once after install)")
     p.add_argument("scenario", nargs="?", default=None, help="compile for this scenario's types (default sim1)")
     p.set_defaults(fn=cmd_kernels)
-    p = sub.add_parser("certs", help="make a fleet CA and per-host certificates for zenoh mutual TLS")
-    p.add_argument("out", help="folder to write ca.pem and HOST.pem/HOST.key into")
-    p.add_argument("--host", action="append", required=True, help="an IP address or DNS name (repeat)")
-    p.add_argument("--days", type=int, default=30, help="validity (default 30 days)")
-    p.add_argument("--ca-cert", default=None, help="sign with this CA certificate (the user's CA) ...")
-    p.add_argument("--ca-key", default=None, help="... and its key (default: make a new fleet CA)")
-    p.set_defaults(fn=cmd_certs)
     p = sub.add_parser("demo", help="single-vehicle manoeuvre demo")
     p.add_argument("--out", default=None)
     p.set_defaults(fn=cmd_demo)

@@ -61,7 +61,13 @@ class LocalExecutor:
 
     def submit(self, task: RunTask) -> None:
         if self.use_processes:
-            fut = self.pool.submit(run_task, task, self.work_root)
+            try:
+                fut = self.pool.submit(run_task, task, self.work_root)
+            except BrokenProcessPool as exc:
+                # the pool broke between its creation and this call (its processes died at start):
+                # a future that has already failed, so poll() counts the loss like any other
+                fut = Future()
+                fut.set_exception(exc)
         else:
             fut = self.pool.submit(self._thread_task, task)
         self.futures[fut] = task
