@@ -37,6 +37,7 @@ from config.schema import ConfigError, build, dump_toml, resolve_dataclass
 from vehicle.control import ControllerGains
 from vehicle.dynamics import AUVParams
 from vehicle.estimation import UKFParams
+from vehicle.guidance.laws.flocking_params import FlockingParams
 from vehicle.guidance.params import GuidanceParams
 from vehicle.noise import MeasurementNoiseParams, ProcessNoiseParams
 from vehicle.peers import PeerParams
@@ -55,6 +56,7 @@ SECTIONS: dict[str, type] = {
     "estimator": UKFParams,
     "control": ControllerGains,
     "guidance": GuidanceParams,
+    "flocking": FlockingParams,
     "peers": PeerParams,
     "channel": ChannelParams,
     "logging": LogParams,
@@ -208,6 +210,7 @@ class VehicleBlocks:
     estimator: UKFParams
     control: ControllerGains
     guidance: GuidanceParams
+    flocking: FlockingParams
     peers: PeerParams
     channel: ChannelParams
     logging: LogParams
@@ -249,6 +252,7 @@ class Scenario:
     estimator: UKFParams = _block("estimator")
     control: ControllerGains = _block("control")
     guidance: GuidanceParams = _block("guidance")
+    flocking: FlockingParams = _block("flocking")
     peers: PeerParams = _block("peers")
     channel: ChannelParams = _block("channel")
     logging: LogParams = _block("logging")
@@ -289,7 +293,8 @@ class Scenario:
                              mission=self.mission,
                              clock=self.clock, plant=self.plant, measurement_noise=self.measurement_noise,
                              process_noise=self.process_noise, estimator=self.estimator,
-                             control=self.control, guidance=self.guidance, peers=self.peers,
+                             control=self.control, guidance=self.guidance, flocking=self.flocking,
+                             peers=self.peers,
                              channel=self.channel, logging=self.logging)
 
     def for_world(self) -> WorldBlocks:

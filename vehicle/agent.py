@@ -9,7 +9,8 @@ of the run seed, so a run is a function of the scenario and seed alone.
 Per sample of period T (all in simulation time):
   1. deliver channel-delayed peer messages that have arrived; predict peer beliefs to t
   2. measure the true state (+ Gauss-Markov noise, NaN on faults); SP-UKF update
-  3. guidance on the estimate: force (eq. 2), conditioning (Table 3) -> command c
+  3. guidance on the estimate: the force of the [guidance] law (vehicle/guidance/laws; the
+     chapter's eq. 2 by default), conditioning (Table 3) -> command c
   4. autopilot (eqs. 41-45) -> actuators; ask the MAC (comms/acoustic/mac.py) whether to transmit
      now, and what: an own-state report (with the conditioned command as intent when the peers
      predict from intent) or a poll request to one peer; nothing while the own modem transmits
@@ -46,7 +47,7 @@ from vehicle import state as S
 from vehicle.control import ControllerState, autopilot
 from vehicle.estimation import SPUKF
 from vehicle.guidance.conditioning import condition
-from vehicle.guidance.field import total_force
+from vehicle.guidance.laws import LawInputs, law
 from vehicle.integrator import rk4_step
 from vehicle.noise import GaussMarkovBank, ProcessNoise
 from vehicle.peers import Intent, Limits, PeerBelief, PeerTable
@@ -166,7 +167,8 @@ class VehicleAgent:
         self.peer_intent: dict[int, dict | None] = {}   # last intent block per peer (acoustic)
         self.ctrl = ControllerState()
         self.cmd = None
-        self.rotor_state = None  # the guidance rotor's circulation sides (hysteresis), state in/out
+        self.law = law(scenario.guidance.law)   # [guidance] law (vehicle/guidance/laws)
+        self.law_state = None  # the law's own state, in/out (potentials: the rotor's sides)
         self.u_act = np.zeros(S.N_INPUTS)
         self.obstacles: list = []
         self.waypoint = np.asarray(scenario.mission.waypoint, float)
@@ -312,9 +314,8 @@ class VehicleAgent:
 
         pos = xh[S.X:S.Z]
         vel = ground_velocity(xh)
-        f, parts = total_force(pos, vel, self.waypoint, self.obstacles, self.peers.positions(),
-                               self.sc.guidance, rotor_state=self.rotor_state)
-        self.rotor_state = parts.rotor_state
+        f, self.law_state = self.law(LawInputs(pos, vel, self.peers, self.obstacles, self.waypoint),
+                                     self.law_state, self.sc)
         cmd = condition(f, xh[S.U], xh[S.PSI], xh[S.R], self.sc.guidance)
         self.cmd = cmd  # type: ignore[assignment]  # this sample's command (for an intent block)
         u_act, self.ctrl = autopilot(xh, cmd, self.depth_c, self.ctrl, self.sc.control, self.plant)

@@ -353,6 +353,10 @@ class PeerTable:
         """``(M, 2)`` believed positions of the peers, in id order."""
         return self._state[:, :2].copy()
 
+    def velocities(self) -> np.ndarray:
+        """``(M, 2)`` believed over-ground velocities of the peers, in id order."""
+        return self._state[:, 2:4].copy()
+
     def position_covs(self) -> np.ndarray:
         """``(M, 3)`` believed position covariances ``(xx, xy, yy)`` of the peers, in id order."""
         c = self._cov

@@ -16,6 +16,9 @@ from config.fields import param
 class GuidanceParams:
     """Gains of the potential field, formation cell, command envelope and guidance sample time."""
 
+    law: str = param("potentials", "-", "issue 24",
+                     "guidance law (vehicle/guidance/laws): 'potentials' (the chapter's, eq. 2) or "
+                     "'flocking' (Olfati-Saber 2006, Algorithm 3; its gains in [flocking])")
     # --- obstacles, eqs. 6-7 ---
     A_plus: float = param(35.0, "m", "ours (eq. 6-7, A^+; sims 1-2)",
                           "obstacle range scale: a_o(d) = A+/d^2 exp(A+/d); balances A_0 at ~25 m (braking distance and ~20 m turning radius of the AUV)")
@@ -96,6 +99,9 @@ class GuidanceParams:
     T: float = param(0.2, "s", "ours", "guidance sample time")
 
     def __post_init__(self) -> None:
+        from vehicle.guidance.laws import LAWS   # the registry imports this module
+        if self.law not in LAWS:
+            raise ValueError(f"law: unknown guidance law {self.law!r}; choose one of {sorted(LAWS)}")
         positive = ("A_plus", "A_peer", "obstacle_saturation", "A_p", "A_0", "A_c", "d_c", "f",
                     "u_max", "udot_max", "r_max", "rdot_max", "T")
         for name in positive:
