@@ -84,6 +84,11 @@ def _direct(scenario) -> None:
     kg.lattice_potential(0.0, 0.0, peers, np.ones(1, dtype=np.bool_), p)
     if obstacles:
         signed_distances(obstacles, np.zeros((2, 2)))          # the world's clearance (world/model.py)
+    from vehicle.guidance.laws import flocking as flk          # [guidance] law = "flocking" (issue 24)
+    flk.accel_one(pos, vel, peers, peers, obstacles, wp, np.zeros(2), scenario.flocking, params.f)
+    flk.accel_one(pos, vel, peers, peers, [], wp, np.zeros(2), scenario.flocking, params.f)
+    flk.group_accel(np.stack([pos, peers[0]]), np.stack([vel, vel]), obstacles, wp, np.zeros(2),
+                    scenario.flocking, params.f)                # the point-mass harness (2-D)
 
 
 def run(scenario=None) -> float:
