@@ -13,7 +13,8 @@ Diagnostics of a configuration q with desired distance d and range r = kappa d:
   (|q_j - q_i| - d)^2 (eq. 7 with psi(z) = z^2);
 - the reproduction's sigma variant of it: (||q_j - q_i||_s - d_a)^2 in place of the metric square;
 - cohesion radius max_i |q_i - q_c|, normalized velocity mismatch K~ = sum |p_i - p_c|^2 / n,
-  connected components of the proximity net (1 = one flock; more = fragments).
+  connected components of the proximity net (1 = one flock; more = fragments) and the share of the
+  agents in the largest one.
 """
 from __future__ import annotations
 
@@ -55,6 +56,14 @@ def components(q: np.ndarray, r: float) -> int:
     return int(q.shape[0] - np.linalg.matrix_rank(lap, tol=1e-6))
 
 
+def largest_fraction(q: np.ndarray, r: float) -> float:
+    """Share of the agents in the largest connected component of the proximity net."""
+    from scipy.sparse import csr_matrix
+    from scipy.sparse.csgraph import connected_components
+    _, labels = connected_components(csr_matrix(proximity(q, r)), directed=False)
+    return float(np.bincount(labels).max()) / q.shape[0]
+
+
 def deviation_energy(q: np.ndarray, d: float, r: float, eps: float | None = None) -> float:
     """E~ = E(q)/d^2 (eq. 7, psi(z) = z^2, metric distances); with ``eps`` the reproduction's sigma
     variant ((||q_ij||_s - ||d||_s)^2 summed over the same edges, also divided by d^2)."""
@@ -88,6 +97,7 @@ class Diagnostics:
     cohesion: np.ndarray     # m
     mismatch: np.ndarray     # m^2/s^2
     components: np.ndarray   # int
+    largest: np.ndarray      # share of the agents in the largest component
 
 
 @dataclass(frozen=True)
@@ -110,7 +120,7 @@ def simulate(q0, p0, params: FlockingParams, d: float, *, steps: int, dt: float,
     n, m = q.shape
     r = params.range_ratio * d
     obstacles = list(obstacles)
-    rec: dict[str, list] = {k: [] for k in ("t", "C", "E", "Es", "R", "K", "n")}
+    rec: dict[str, list] = {k: [] for k in ("t", "C", "E", "Es", "R", "K", "n", "L")}
     clearance = np.inf
 
     def record(t: float) -> None:
@@ -121,6 +131,7 @@ def simulate(q0, p0, params: FlockingParams, d: float, *, steps: int, dt: float,
         rec["R"].append(cohesion_radius(q))
         rec["K"].append(velocity_mismatch(p))
         rec["n"].append(components(q, r))
+        rec["L"].append(largest_fraction(q, r))
 
     def rhs(x, u):
         return np.concatenate([x[:, m:], u], axis=1)
@@ -143,7 +154,8 @@ def simulate(q0, p0, params: FlockingParams, d: float, *, steps: int, dt: float,
     record(steps * dt)
     diag = Diagnostics(t=np.array(rec["t"]), connectivity=np.array(rec["C"]), energy=np.array(rec["E"]),
                        energy_sigma=np.array(rec["Es"]), cohesion=np.array(rec["R"]),
-                       mismatch=np.array(rec["K"]), components=np.array(rec["n"], dtype=int))
+                       mismatch=np.array(rec["K"]), components=np.array(rec["n"], dtype=int),
+                       largest=np.array(rec["L"]))
     return PointMassRun(q=q, p=p, diagnostics=diag, min_clearance=clearance)
 
 
