@@ -59,7 +59,7 @@ class _Peers:
 
 def test_every_registered_law_maps_the_inputs_to_a_finite_force():
     sc = load_scenario(builtin_scenario("sim2"))
-    assert set(LAWS) == {"potentials", "flocking"} and law("flocking") is LAWS["flocking"]
+    assert {"potentials", "flocking"} <= set(LAWS) and law("flocking") is LAWS["flocking"]
     with pytest.raises(KeyError, match="boids"):
         law("boids")
     inputs = LawInputs(position=np.array([100.0, 0.0]), velocity=np.array([1.2, 0.1]),

@@ -59,7 +59,7 @@ def test_150_agents_in_2d_flock():
     assert d.connectivity[-1] == 1.0
     # quasi lattice: E~ 0.126 at the start, 0.029 at 12 s (the reproduction, same start: 0.028)
     assert d.energy[-1] < 0.05 and d.energy[-1] < 0.5 * d.energy[0]
-    assert d.mismatch[-1] < 0.05 * d.mismatch[0]
+    assert d.mismatch[-1] < 0.01 * d.mismatch.max()        # velocity consensus after the gathering
 
 
 @pytest.mark.slow

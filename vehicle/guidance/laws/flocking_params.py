@@ -25,7 +25,7 @@ _PAPER = "Olfati-Saber 2006, sec. VIII"
 class FlockingParams:
     """Olfati-Saber's Algorithm 3: alpha (peers), beta (obstacles), gamma (way-point) terms."""
 
-    eps: float = param(0.1, "1/m^2", _PAPER, "sigma-norm parameter: ||z||_s = (sqrt(1 + eps ||z||^2) - 1)/eps (eq. 8)")
+    eps: float = param(0.1, "1/m^2", _PAPER, "sigma-norm parameter: sigma(z) = (sqrt(1 + eps z.z) - 1)/eps (eq. 8)")
     a: float = param(5.0, "1", _PAPER, "action phi's lower level, 0 < a <= b (eq. 15)")
     b: float = param(5.0, "1", _PAPER, "action phi's upper level (eq. 15)")
     h_alpha: float = param(0.2, "1", _PAPER, "bump rho_h of the alpha terms: 1 on [0, h) (eq. 10)")
@@ -47,7 +47,7 @@ class FlockingParams:
     c2_gamma: float = param(0.15, "1/s", "ours (= the chapter law's damping; cruise c1 L / c2 = 1.5 m/s)",
                             "gain of the gamma velocity feedback -c2 (p - p_r), p_r = 0 at a way-point")
     gamma_saturation_m: float = param(150.0, "m", "ours (c1_gamma L = 0.225 m/s^2, the chapter law's A_0)",
-                                      "L of the bounded gamma term -c1 (q - q_r)/sqrt(1 + |q - q_r|^2/L^2): "
+                                      "L of the bounded gamma term -c1 e/sqrt(1 + e.e/L^2), e = q - q_r: "
                                       "linear inside L, at most c1 L beyond (the paper's sigma_1 form "
                                       "is L = 1 m); 0 = linear (the public reproduction)")
 
