@@ -8,6 +8,12 @@ completed runs n: successes k/n, final formation error (f), minimum obstacle cle
 for every vehicle to arrive (s), frames per vehicle-minute -- each the mean over the seeds with
 the smallest and largest value (a range, not an interval) -- and, on the flocking row, the paired
 difference flocking - potentials of the final formation error over the seeds both laws completed.
+
+Also a law-neutral shape measure read from the run logs: the lattice deviation, mean over the last
+60 s and over the neighbour pairs (true distance below r = 1.2 f) of | |q_ij| - f | / f. The
+formation error measures the chapter's axis-aligned square cell; an alpha-lattice of any
+orientation or shape (a rhombus, two triangles) has a small lattice deviation but not a small
+formation error.
 """
 from __future__ import annotations
 
@@ -41,6 +47,32 @@ def _stat(rows: list[dict], key: str, digits: int) -> str:
     return f"{m:.{digits}f} ({min(xs):.{digits}f}-{max(xs):.{digits}f})"
 
 
+def lattice_deviation(run_dir: Path, f: float = 30.0, window_s: float = 60.0) -> float | None:
+    """Mean | |q_ij| - f | / f over neighbour pairs (|q_ij| < 1.2 f) in the last ``window_s``."""
+    import numpy as np
+
+    from world.analysis.rundata import load_run
+    try:
+        logs = load_run(run_dir)
+    except Exception:
+        return None
+    tracks = []
+    for _vid, log in sorted(logs.vehicles.items()):
+        tab = log.table("step")
+        tracks.append((np.asarray(tab["t"]), np.asarray(tab["x"])[:, 6:8]))
+    if len(tracks) < 2:
+        return None
+    k = min(len(t) for t, _ in tracks)
+    t = tracks[0][0][:k]
+    xy = np.stack([x[:k] for _, x in tracks], axis=1)                  # (K, N, 2)
+    last = t >= t[-1] - window_s
+    d = np.linalg.norm(xy[last, :, None, :] - xy[last, None, :, :], axis=-1)
+    iu = np.triu_indices(xy.shape[1], 1)
+    dij = d[:, iu[0], iu[1]]
+    near = dij < 1.2 * f
+    return float(np.mean(np.abs(dij[near] - f)) / f) if near.any() else None
+
+
 def table(dirs: list[Path]) -> str:
     cells: dict[tuple, list[dict]] = {}
     for d in dirs:
@@ -48,12 +80,15 @@ def table(dirs: list[Path]) -> str:
         with open(d / "results.csv", newline="") as fh:
             for r in csv.DictReader(fh):
                 if r.get("status") == "completed":
+                    r["lattice_deviation"] = lattice_deviation(d / r["run"])  # type: ignore[assignment]
                     cells.setdefault((scenario, _comms(r), r["guidance.law"]), []).append(r)
     head = ("| scenario | comms | law | n | success | final formation error (f) | min clearance (m) "
-            "| all arrived by (s) | frames / vehicle-min | paired Δ formation error vs potentials (pairs) |")
-    lines = [head, "|" + "---|" * 10]
+            "| all arrived by (s) | frames / vehicle-min | paired Δ formation error vs potentials (pairs) "
+            "| lattice deviation (f) |")
+    lines = [head, "|" + "---|" * 11]
     order = {"potentials": 0, "flocking": 1}
-    for key in sorted(cells, key=lambda k: (k[0], k[1], order.get(k[2], 9))):
+    comms_order = {"ideal": 0, "ideal, 60% loss": 1, "fsk80 tdma + intent": 2, "fsk80 event + intent": 3}
+    for key in sorted(cells, key=lambda k: (k[0], comms_order.get(k[1], 9), k[1], order.get(k[2], 9))):
         scenario, comms, law = key
         rs = cells[key]
         ok = sum(1 for r in rs if _f(r.get("success")) == 1.0)
@@ -69,7 +104,8 @@ def table(dirs: list[Path]) -> str:
         lines.append(f"| {scenario} | {comms} | {law} | {len(rs)} | {ok}/{len(rs)} | "
                      f"{_stat(rs, 'formation_error_final', 3)} | {_stat(rs, 'min_clearance_m', 1)} | "
                      f"{_stat(arrived, 'arrival_time_max_s', 0)} ({len(arrived)}/{len(rs)} arrived) | "
-                     f"{_stat(rs, 'messages_per_vehicle_minute', 2)} | {paired} |")
+                     f"{_stat(rs, 'messages_per_vehicle_minute', 2)} | {paired} | "
+                     f"{_stat(rs, 'lattice_deviation', 3)} |")
     return "\n".join(lines) + "\n"
 
 
