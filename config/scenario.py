@@ -42,6 +42,7 @@ from vehicle.control import ControllerGains
 from vehicle.dynamics import AUVParams
 from vehicle.estimation import UKFParams
 from vehicle.guidance.escape import EscapeParams
+from vehicle.guidance.laws.flocking_params import FlockingParams
 from vehicle.guidance.params import GuidanceParams
 from vehicle.noise import MeasurementNoiseParams, ProcessNoiseParams
 from vehicle.peers import PeerParams
@@ -62,6 +63,7 @@ SECTIONS: dict[str, type] = {
     "control": ControllerGains,
     "guidance": GuidanceParams,
     "escape": EscapeParams,
+    "flocking": FlockingParams,
     "peers": PeerParams,
     "channel": ChannelParams,
     "logging": LogParams,
@@ -219,6 +221,7 @@ class VehicleBlocks:
     estimator: UKFParams
     control: ControllerGains
     guidance: GuidanceParams
+    flocking: FlockingParams
     peers: PeerParams
     channel: ChannelParams
     logging: LogParams
@@ -266,6 +269,7 @@ class Scenario:
     control: ControllerGains = _block("control")
     guidance: GuidanceParams = _block("guidance")
     escape: EscapeParams = _block("escape")
+    flocking: FlockingParams = _block("flocking")
     peers: PeerParams = _block("peers")
     channel: ChannelParams = _block("channel")
     logging: LogParams = _block("logging")
@@ -308,8 +312,8 @@ class Scenario:
                              mission=self.mission,
                              clock=self.clock, plant=self.plant, measurement_noise=self.measurement_noise,
                              process_noise=self.process_noise, estimator=self.estimator,
-                             control=self.control, guidance=self.guidance, peers=self.peers,
-                             channel=self.channel, logging=self.logging, sonar=self.sonar,
+                             control=self.control, guidance=self.guidance, flocking=self.flocking,
+                             peers=self.peers, channel=self.channel, logging=self.logging, sonar=self.sonar,
                              tracking=self.tracking, escape=self.escape)
 
     def for_world(self) -> WorldBlocks:

@@ -9,7 +9,8 @@ of the run seed, so a run is a function of the scenario and seed alone.
 Per sample of period T (all in simulation time):
   1. deliver channel-delayed peer messages that have arrived; predict peer beliefs to t
   2. measure the true state (+ Gauss-Markov noise, NaN on faults); SP-UKF update
-  3. guidance on the estimate: force (eq. 2), conditioning (Table 3) -> command c
+  3. guidance on the estimate: the force of the [guidance] law (vehicle/guidance/laws; the
+     chapter's eq. 2 by default), conditioning (Table 3) -> command c
   4. autopilot (eqs. 41-45) -> actuators; ask the MAC (comms/acoustic/mac.py) whether to transmit
      now, and what: an own-state report (with the conditioned command as intent when the peers
      predict from intent) or a poll request to one peer; nothing while the own modem transmits
@@ -48,7 +49,7 @@ from vehicle.control import ControllerState, autopilot
 from vehicle.estimation import SPUKF
 from vehicle.guidance.conditioning import condition
 from vehicle.guidance.escape import EscapeState, escape_one
-from vehicle.guidance.field import total_force
+from vehicle.guidance.laws import LawInputs, law
 from vehicle.integrator import rk4_step
 from vehicle.noise import GaussMarkovBank, ProcessNoise
 from vehicle.peers import Intent, Limits, PeerBelief, PeerTable
@@ -89,6 +90,19 @@ def _estimate_values(m: Estimate):
         u_c, psi_c, r_c, park = m.intent
         intent = Intent(u_c=u_c, psi_c=psi_c, r_c=r_c, parking=park >= 0.5, speed=m.speed, heading=m.heading)
     return state, cov, intent
+
+
+class _PeerSubset:
+    """The peers within the interaction radius (``[peers] interaction_radius_m``), as a law sees them."""
+
+    def __init__(self, positions: np.ndarray, velocities: np.ndarray) -> None:
+        self._p, self._v = positions, velocities
+
+    def positions(self) -> np.ndarray:
+        return self._p
+
+    def velocities(self) -> np.ndarray:
+        return self._v
 
 
 class _MacInputs:
@@ -169,7 +183,8 @@ class VehicleAgent:
         self.peer_intent: dict[int, dict | None] = {}   # last intent block per peer (acoustic)
         self.ctrl = ControllerState()
         self.cmd = None
-        self.rotor_state = None  # the guidance rotor's circulation sides (hysteresis), state in/out
+        self.law = law(scenario.guidance.law)   # [guidance] law (vehicle/guidance/laws)
+        self.law_state = None  # the law's own state, in/out (potentials: the rotor's sides)
         self.escape_state: EscapeState | None = None   # the escape layer's mode and progress record
         self.escape_samples = 0
         self.u_act = np.zeros(S.N_INPUTS)
@@ -350,10 +365,9 @@ class VehicleAgent:
         vel = ground_velocity(xh)
         peer_pos = self.peers.positions()
         near = self._near(pos, peer_pos)
-        f, parts = total_force(pos, vel, self.waypoint, self.obstacles,
-                               peer_pos if near is None else peer_pos[near],
-                               self.sc.guidance, rotor_state=self.rotor_state)
-        self.rotor_state = parts.rotor_state
+        peers = self.peers if near is None else _PeerSubset(peer_pos[near], self.peers.velocities()[near])
+        f, self.law_state = self.law(LawInputs(pos, vel, peers, self.obstacles, self.waypoint),
+                                     self.law_state, self.sc)
         f, self.escape_state = escape_one(self.escape_state, t, pos, vel, f, self.waypoint, self.obstacles,
                                           self.sc.escape)    # concave-trap escape: inert unless stalled
         self.escape_samples += int(self.escape_state.mode[0])     # samples spent wall-following
