@@ -11,7 +11,7 @@ Format (every section optional except ``[[vehicles]]``; unknown keys are errors)
                  kind = "modem_outage": vehicle, direction = "tx" | "rx" | "both", start_s, duration_s
                  kind = "partition": groups = [[0, 1], [2, 3]], start_s, duration_s
     [clock] [world] [plant] [measurement_noise] [process_noise] [estimator] [control]
-    [guidance] [peers] [channel] [logging] [zenoh]    -> the parameter dataclasses, see SECTIONS
+    [guidance] [peers] [channel] [logging] [zenoh] [ocean] [sensors]  -> the parameter dataclasses, see SECTIONS
 
 Errors are :class:`config.schema.ConfigError`, one line: ``FILE: KEY: problem``. Every cross-field
 rule is checked when a :class:`Scenario` is built (:meth:`Scenario.check`), so a scenario that
@@ -30,6 +30,7 @@ import numpy as np
 
 from comms.channel import ChannelParams
 from comms.obstacles import Obstacle, obstacle_from_dict
+from comms.ocean.currents import FieldContext, OceanParams, build_field
 from comms.runlog import LogParams
 from comms.zenoh_config import ZenohParams
 from config.fields import param
@@ -40,6 +41,7 @@ from vehicle.estimation import UKFParams
 from vehicle.guidance.params import GuidanceParams
 from vehicle.noise import MeasurementNoiseParams, ProcessNoiseParams
 from vehicle.peers import PeerParams
+from vehicle.sensors import SensorParams
 from vehicle.state import STATE_NAMES
 from world.clock import ClockParams
 from world.model import WorldParams
@@ -59,6 +61,8 @@ SECTIONS: dict[str, type] = {
     "channel": ChannelParams,
     "logging": LogParams,
     "zenoh": ZenohParams,
+    "ocean": OceanParams,        # issue 21: the current field
+    "sensors": SensorParams,     # issue 21: the DVL's reference (bottom lock / water track)
 }
 
 MAX_PLANT_SUBSTEPS = 10_000       # plant RK4 steps per sample T
@@ -211,6 +215,9 @@ class VehicleBlocks:
     peers: PeerParams
     channel: ChannelParams
     logging: LogParams
+    ocean: OceanParams = field(default_factory=OceanParams)          # issue 21
+    sensors: SensorParams = field(default_factory=SensorParams)
+    ocean_context: FieldContext | None = None
 
     @property
     def spec(self) -> VehicleSpec:
@@ -253,6 +260,8 @@ class Scenario:
     channel: ChannelParams = _block("channel")
     logging: LogParams = _block("logging")
     zenoh: ZenohParams = _block("zenoh")
+    ocean: OceanParams = _block("ocean")
+    sensors: SensorParams = _block("sensors")
     source: str = ""
 
     def __post_init__(self) -> None:
@@ -290,7 +299,21 @@ class Scenario:
                              clock=self.clock, plant=self.plant, measurement_noise=self.measurement_noise,
                              process_noise=self.process_noise, estimator=self.estimator,
                              control=self.control, guidance=self.guidance, peers=self.peers,
-                             channel=self.channel, logging=self.logging)
+                             channel=self.channel, logging=self.logging, ocean=self.ocean,
+                             sensors=self.sensors, ocean_context=self.field_context())
+
+    def field_context(self) -> FieldContext:
+        """What the current field needs of this scenario (issue 21): the seed, the area (starts and
+        way-point grown by ``ocean.area_margin_m``), the depth range (+-5 m about the vehicles' and
+        mission's depths) and the run time."""
+        pts = np.array([v.position for v in self.vehicles] + [self.mission.waypoint], float)
+        m = self.ocean.area_margin_m
+        depths = [v.depth_m for v in self.vehicles] + [self.mission.depth_m]
+        return FieldContext(seed=self.seed,
+                            area=(float(pts[:, 0].min() - m), float(pts[:, 0].max() + m),
+                                  float(pts[:, 1].min() - m), float(pts[:, 1].max() + m)),
+                            depth_range=(max(0.0, min(depths) - 5.0), max(depths) + 5.0),
+                            t_max_s=float(self.world.t_max_s))
 
     def for_world(self) -> WorldBlocks:
         return WorldBlocks(ids=tuple(self.ids), vehicles=self.vehicles, obstacles=self.obstacles,
@@ -348,6 +371,11 @@ class Scenario:
                      f"boundary after it ends, so a longer tick adds latency")
             if max(ids) > 255:
                 fail("vehicles", "the acoustic payload carries vehicle ids 0..255")
+        if self.ocean.current == "file":
+            try:
+                build_field(self.ocean, self.field_context())
+            except ValueError as exc:
+                fail("ocean.file", str(exc))
         # geometric sanity: nothing may start inside an obstacle, the way-point must be free
         wp = np.asarray(self.mission.waypoint, float)
         for i, ob in enumerate(self.obstacles):
@@ -420,6 +448,10 @@ def parse_scenario(doc: dict, *, file: str = "<scenario>") -> Scenario:
             raise ConfigError(file, f"obstacles[{i}]", str(exc)) from None
     faults = tuple(build(FaultSpec, t, file=file, where=f"faults[{i}]")
                    for i, t in enumerate(_array_of_tables(doc, "faults", file)))
+    ocean = blocks["ocean"]
+    if ocean.file and not Path(ocean.file).is_absolute() and file != "<scenario>":
+        # a current file is found next to its scenario; the resolved copy carries the absolute path
+        blocks["ocean"] = dataclasses.replace(ocean, file=str((Path(file).parent / ocean.file).resolve()))
     return Scenario(run=run, mission=mission, criteria=criteria, vehicles=vehicles,
                     obstacles=tuple(obstacles), faults=faults, source=file, **blocks)
 

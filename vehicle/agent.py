@@ -44,8 +44,8 @@ from config.angles import wrap_angle
 from config.seeding import rng
 from vehicle import state as S
 from vehicle.control import ControllerState, autopilot
+from vehicle.currents import VehicleCurrents
 from vehicle.estimation import SPUKF
-from vehicle.guidance.conditioning import condition
 from vehicle.guidance.field import total_force
 from vehicle.integrator import rk4_step
 from vehicle.noise import GaussMarkovBank, ProcessNoise
@@ -142,7 +142,8 @@ class VehicleAgent:
         self.plant_substeps = max(1, int(round(self.T / clock.plant_dt_s)))   # plant RK4 steps per sample
         self.log = log or (lambda kind, **f: None)
 
-        self.x = initial_state(spec)
+        self.water = VehicleCurrents(scenario)          # issue 21: current, DVL reference, filter
+        self.x = self.water.initial(initial_state(spec))
         self.noise = GaussMarkovBank(scenario.measurement_noise, rng(seed, "vehicle", vid, "measurement"), self.T)
         for f in scenario.faults:
             if getattr(f, "kind", "sensor") == "sensor" and f.vehicle == vid:
@@ -150,7 +151,8 @@ class VehicleAgent:
         self.faults = CommsFaults.from_specs(scenario.faults)
         self._comms_faults = bool(self.faults.outages or self.faults.partitions)
         self.proc = ProcessNoise(scenario.process_noise, rng(seed, "vehicle", vid, "process"), self.T)
-        self.ukf = SPUKF(scenario.estimator, self.plant, self.x.copy(), dt=self.T)
+        self.ukf = self.water.estimator(scenario, self.plant, self.x, self.T) or \
+            SPUKF(scenario.estimator, self.plant, self.x.copy(), dt=self.T)
         g = scenario.guidance
         self.peers = PeerTable(vid, scenario.peers, limits=Limits(udot_max=g.udot_max, r_max=g.r_max))
         self.links = {j: Link(scenario.channel, seed, j, vid) for j in scenario.ids if j != vid}
@@ -306,7 +308,7 @@ class VehicleAgent:
         self.peers.advance(t)
 
         noise = self.noise.sample(t)
-        y = measure(self.x, noise)
+        y = measure(self.water.sensed(self.x, t), noise)
         report = self.ukf.update(y)
         xh = self.ukf.x
 
@@ -315,9 +317,10 @@ class VehicleAgent:
         f, parts = total_force(pos, vel, self.waypoint, self.obstacles, self.peers.positions(),
                                self.sc.guidance, rotor_state=self.rotor_state)
         self.rotor_state = parts.rotor_state
-        cmd = condition(f, xh[S.U], xh[S.PSI], xh[S.R], self.sc.guidance)
+        cmd = self.water.command(f, xh, vel, self.ukf, self.sc.guidance)   # crab angle in a current
         self.cmd = cmd  # type: ignore[assignment]  # this sample's command (for an intent block)
-        u_act, self.ctrl = autopilot(xh, cmd, self.depth_c, self.ctrl, self.sc.control, self.plant)
+        u_act, self.ctrl = autopilot(self.water.relative(xh, self.ukf), cmd, self.depth_c, self.ctrl,
+                                     self.sc.control, self.plant)
         self.u_act = np.asarray(u_act, float)
 
         msg: Frame | Estimate | None = None
@@ -345,9 +348,10 @@ class VehicleAgent:
                      peer_cov=peers.position_covs(),
                      peer_age=peers.ages(t),
                      used=getattr(report, "used", None), gated=getattr(report, "gated", None),
-                     nobs=len(self.obstacles))
+                     nobs=len(self.obstacles), **self.water.log_fields(self.x, self.ukf, t))
 
-        xn = rk4_step(self.plant.rhs, self.x, self.u_act, self.T, substeps=self.plant_substeps)
+        xn = rk4_step(self.plant.rhs, self.x, self.u_act, self.T, substeps=self.plant_substeps,
+                      field=self.water.field, t=t)
         self.x = self.proc.apply(xn)
         self.ukf.predict(self.u_act)
         self.k_sample += 1

@@ -528,3 +528,72 @@ def derivative_reference(x, u, params: AUVParams = AUVParams()) -> np.ndarray:  
     out[:, 10] = q * cphi - r * sphi
     out[:, 11] = t1 / cth_g
     return out[0] if single else out
+
+
+# -- currents (issue 21) -----------------------------------------------------------------------
+def body_from_inertial(x, v_ned) -> np.ndarray:
+    """``R(phi, theta, psi)^T v``: inertial NED vectors ``v_ned`` (..., 3) in the body axes of ``x`` (..., 12)."""
+    x = np.asarray(x, dtype=float)
+    v = np.asarray(v_ned, dtype=float)
+    phi, th, psi = x[..., 9], x[..., 10], x[..., 11]
+    n, e, d = v[..., 0], v[..., 1], v[..., 2]
+    cphi, sphi, cth, sth, cpsi, spsi = np.cos(phi), np.sin(phi), np.cos(th), np.sin(th), np.cos(psi), np.sin(psi)
+    b0 = n * cpsi + e * spsi
+    a1 = -n * spsi + e * cpsi
+    a2 = b0 * sth + d * cth
+    return np.stack([b0 * cth - d * sth, a1 * cphi + a2 * sphi, -a1 * sphi + a2 * cphi], axis=-1)
+
+
+def derivative_in_current(x, u, params: AUVParams, v_c) -> np.ndarray:
+    """``xdot`` in a current constant in the inertial frame, in the MSS npsauv.m form (Fossen 2021,
+    sec. 10.3): the hydrodynamic and rigid-body terms use ``nu_r = nu - nu_c``, ``nu_c = R^T V_c``,
+    and ``nu_dot = M^-1 F(nu_r) + nu_c x omega`` (the rotation term of a current fixed in the
+    inertial frame: d/dt R^T V_c = -omega x nu_c; MSS keeps its yaw part [v_c r, -u_c r, 0]);
+    the kinematics use the over-ground ``nu``. ``x`` (12,) or (N, 12), ``v_c`` (3,) NED.
+
+    The plant integrates the same ODE in the water frame (:func:`rk4_current_reference`)."""
+    x = np.asarray(x, dtype=float)
+    nu_c = body_from_inertial(x, np.broadcast_to(np.asarray(v_c, float), x.shape[:-1] + (3,)))
+    xr = x.copy()
+    xr[..., 0:3] -= nu_c
+    out = derivative_reference(xr, u, params)
+    w = x[..., 3:6]
+    out[..., 0:3] += np.cross(nu_c, w)
+    out[..., 6:9] = derivative_reference(x, u, params)[..., 6:9]
+    return out
+
+
+def rk4_current_reference(x, u, dt: float, substeps: int, params: AUVParams, field, t0: float) -> np.ndarray:
+    """One plant step of ``dt`` in ``substeps`` RK4 steps in the current ``field``
+    (``comms.ocean.currents.CurrentField``) from time ``t0``; the numpy oracle of
+    ``vehicle.kernels.plant.rk4_current``.
+
+    Each sub-step works in the water frame: ``nu_r = nu - R^T V_c(eta, t)`` at its start, then
+    ``nu_r' = M^-1 F(nu_r)`` (the still-water dynamics of the relative velocity: for a current
+    constant in the inertial frame this is exactly :func:`derivative_in_current`, whose
+    ``nu_c x omega`` is the derivative of ``R^T V_c``; for a neutrally buoyant hull, W = B here, an
+    accelerating water mass carries the vehicle with it, the Froude-Krylov and added-mass forces of
+    the fluid's acceleration), ``eta' = R nu_r + V_c(eta, t)`` evaluated at every stage, and back to
+    the over-ground ``nu = nu_r + R^T V_c`` at its end. RK4 integrates the constant ``V_c`` of a
+    uniform current exactly, so the trajectory is the still-water one plus ``V_c t`` to round-off."""
+    x = np.asarray(x, dtype=float)
+    h = dt / substeps
+    h2 = 0.5 * h
+
+    def stage(s: np.ndarray, t: float) -> np.ndarray:
+        d = derivative_reference(s, u, params)
+        d[6:9] += field.velocity(s[6:9], t)
+        return d
+
+    for k in range(substeps):
+        t = t0 + k * h
+        s = x.copy()
+        s[0:3] -= body_from_inertial(s, field.velocity(s[6:9], t))
+        k1 = stage(s, t)
+        k2 = stage(s + h2 * k1, t + h2)
+        k3 = stage(s + h2 * k2, t + h2)
+        k4 = stage(s + h * k3, t + h)
+        s = s + (h / 6.0) * (k1 + 2.0 * (k2 + k3) + k4)
+        s[0:3] += body_from_inertial(s, field.velocity(s[6:9], t + h))
+        x = s
+    return x

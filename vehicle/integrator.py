@@ -11,7 +11,7 @@ from vehicle.kernels import plant as kplant
 Derivative = Callable[[np.ndarray, np.ndarray], np.ndarray]
 
 
-def rk4_step(f: Derivative, x, u, dt: float, substeps: int = 1) -> np.ndarray:
+def rk4_step(f: Derivative, x, u, dt: float, substeps: int = 1, *, field=None, t: float = 0.0) -> np.ndarray:
     """Advance ``x`` by ``dt`` with ``substeps`` RK4 steps of ``dt / substeps``, ``u`` held constant.
 
     ``f(x, u) -> xdot`` must accept whatever shape ``x`` has ((12,) or (N, 12) for the plant), so a
@@ -20,10 +20,16 @@ def rk4_step(f: Derivative, x, u, dt: float, substeps: int = 1) -> np.ndarray:
     If ``f`` is the plant's right-hand side (``AUVParams.rhs``, anything with ``plant_params``) and
     the compiled backend is active (``vehicle.kernels``), the whole step is one compiled call
     (``vehicle.kernels.plant.rk4`` / ``rk4_cols`` / ``rk4_batch``); :func:`rk4_step_reference` is the numpy oracle.
+
+    ``field`` (a ``comms.ocean.currents.CurrentField`` that is not still water; issue 21): the step
+    runs in that current from time ``t`` (``f`` must then be the plant's ``rhs``, ``x`` one state);
+    see ``vehicle.dynamics.rk4_current_reference``.
     """
     if substeps < 1:
         raise ValueError(f"substeps must be >= 1, got {substeps}")
     plant = getattr(f, "plant_params", None)
+    if field is not None and field.active:
+        return _rk4_in_current(plant, x, u, dt, substeps, field, t)
     if plant is not None and kernels.compiled():
         x = np.asarray(x, dtype=np.float64)
         U = kplant.as_inputs(u)
@@ -38,6 +44,19 @@ def rk4_step(f: Derivative, x, u, dt: float, substeps: int = 1) -> np.ndarray:
             out = kplant.rk4_batch(X2, U, float(dt), int(substeps), plant.packed)
         return out.reshape(x.shape) if x.ndim == 2 or U.shape[0] == 1 else out
     return rk4_step_reference(f, x, u, dt, substeps)
+
+
+def _rk4_in_current(plant, x, u, dt: float, substeps: int, field, t: float) -> np.ndarray:
+    if plant is None:
+        raise ValueError("a current needs the plant's rhs (AUVParams.rhs)")
+    x = np.asarray(x, dtype=np.float64)
+    if x.shape != (12,):
+        raise ValueError("a step in a current takes one (12,) state")
+    if kernels.compiled():
+        return kplant.rk4_current(x, kplant.as_inputs(u)[0], float(dt), int(substeps), plant.packed,
+                                  field.packed, float(t))
+    from vehicle.dynamics import rk4_current_reference
+    return rk4_current_reference(x, u, dt, substeps, plant, field, t)
 
 
 def rk4_step_reference(f: Derivative, x, u, dt: float, substeps: int = 1) -> np.ndarray:

@@ -7,12 +7,44 @@ Channels in the state order: DVL ``u v w``, rate gyros ``p q r``, USBL ``x y``, 
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
+from config.fields import param
 from vehicle import kernels
 from vehicle.estimation.sigma import wrap_angle
 from vehicle.kernels import noise as knoise
 from vehicle.state import ANGLE_STATES, N_STATES
+
+
+DVL_MODES = ("bottom", "water")
+
+
+@dataclass(frozen=True, kw_only=True)
+class SensorParams:
+    """The ``[sensors]`` block (issue 21): what the DVL's velocity is relative to."""
+
+    dvl_mode: str = param("bottom", "-", "issue 21",
+                          '"bottom": bottom lock, over-ground velocity (the chapter\'s model); '
+                          '"water": water track, velocity relative to the water (nu - nu_c)')
+    bottom_lock_max_altitude_m: float = param(200.0, "m", "design choice (a 300 kHz DVL's bottom range)",
+                                              "above this altitude bottom lock is lost: the DVL tracks the water")
+    altitude_m: float = param(40.0, "m", "design choice (no seabed in a planar scenario)",
+                              "fixed altitude above the seabed used while a scenario has no seabed")
+
+    def __post_init__(self) -> None:
+        if self.dvl_mode not in DVL_MODES:
+            raise ValueError(f"dvl_mode must be one of {list(DVL_MODES)}, got {self.dvl_mode!r}")
+        for name in ("bottom_lock_max_altitude_m", "altitude_m"):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v > 0):
+                raise ValueError(f"{name} must be finite and > 0")
+
+    def water_track(self, altitude_m: float | None = None) -> bool:
+        """Whether the DVL measures water-relative velocity (chosen, or bottom lock lost)."""
+        alt = self.altitude_m if altitude_m is None else altitude_m
+        return self.dvl_mode == "water" or alt > self.bottom_lock_max_altitude_m
 
 
 def measure(x_true, noise12) -> np.ndarray:
@@ -28,4 +60,4 @@ def measure(x_true, noise12) -> np.ndarray:
     return y
 
 
-__all__ = ["measure"]
+__all__ = ["DVL_MODES", "SensorParams", "measure"]

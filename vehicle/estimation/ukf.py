@@ -85,12 +85,26 @@ class UKFParams:
     substeps: int = param(1, "-", "design choice", "RK4 sub-steps per sample in the time update (one 0.2 s RK4 step: the plant is smooth on that scale; the truth plant uses clock.plant_dt_s)")
     eig_floor: float = param(1e-12, "-", "design choice",
                              "eigenvalue floor of a repaired covariance, relative to its largest eigenvalue")
+    estimate_current: str = param("auto", "-", "issue 21",
+                                  '"auto": estimate the local current (2 added states, '
+                                  'vehicle/estimation/current_ukf.py) when [ocean] current != "none"; '
+                                  '"on" always; "off" never (the 12-state filter)')
+    current_rw_density: float = param(1e-5, "(m/s)^2/s", "design choice (issue 21)",
+                                      "random-walk density of each horizontal current state: Q_c = density T "
+                                      "(1e-5: a 1-sigma drift of 0.025 m/s in 60 s)")
+    current_p0_var: float = param(0.25, "(m/s)^2", "design choice (issue 21)",
+                                  "initial variance of each current state (1-sigma 0.5 m/s: the current is unknown)")
 
     def __post_init__(self) -> None:
         if not 0 < self.alpha <= 1:
             raise ValueError("alpha must be in (0, 1]")
         if not self.gate_sigma > 0:
             raise ValueError("gate_sigma must be > 0")
+        if self.estimate_current not in ("auto", "on", "off"):
+            raise ValueError(f'estimate_current must be "auto", "on" or "off", got {self.estimate_current!r}')
+        if not (np.isfinite(self.current_rw_density) and self.current_rw_density > 0
+                and np.isfinite(self.current_p0_var) and self.current_p0_var > 0):
+            raise ValueError("current_rw_density and current_p0_var must be finite and > 0")
         if self.substeps < 1 or self.gate_release < 0:
             raise ValueError("substeps must be >= 1 and gate_release >= 0")
         lam = self.alpha ** 2 * (N_STATES + self.kappa) - N_STATES

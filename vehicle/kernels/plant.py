@@ -18,6 +18,8 @@ import math
 import numpy as np
 from numba import njit
 
+from comms.ocean import current_kernel as ck
+
 # -- layout of the packed parameter array --------------------------------------------------------
 _K = 0            # Gauss-Legendre nodes of the cross-flow integrals
 _PROP = 1         # rho/2 L^2 C_d0 (eq. 38)
@@ -404,6 +406,91 @@ def rk4_cols(X, u, dt, substeps, pk):
     return out
 
 
+# -- currents (issue 21): RK4 in the water-relative frame -------------------------------------
+@njit(cache=True, nogil=True, inline="always")
+def _to_body(phi, theta, psi, n, e, d):
+    """``R(phi, theta, psi)^T (n, e, d)``: an inertial NED vector in body axes (zyx Euler)."""
+    cphi = math.cos(phi)
+    sphi = math.sin(phi)
+    cth = math.cos(theta)
+    sth = math.sin(theta)
+    cpsi = math.cos(psi)
+    spsi = math.sin(psi)
+    b0 = n * cpsi + e * spsi
+    a1 = -n * spsi + e * cpsi
+    a2 = b0 * sth + d * cth
+    return b0 * cth - d * sth, a1 * cphi + a2 * sphi, -a1 * sphi + a2 * cphi
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _water_stage(s, u, pk, cf, t, out, e, F):
+    """Derivative in the water frame: ``s = [nu_r | eta | Theta]``; ``nu_r' = M^-1 F(nu_r)`` (the
+    still-water dynamics of the relative velocity), ``eta' = R nu_r + V_c(eta, t)``."""
+    _deriv(s, u, pk, out, e, F)
+    vn, ve, vd = ck.velocity(cf, s[6], s[7], s[8], t)
+    out[6] += vn
+    out[7] += ve
+    out[8] += vd
+
+
+@njit(cache=True, nogil=True)
+def _rk4_row_current(x, u, h, substeps, pk, cf, t0, out, k1, k2, k3, k4, tmp):
+    """RK4 of one state in a current: each sub-step converts the over-ground ``nu`` to
+    ``nu_r = nu - R^T V_c`` at its start, integrates the water frame, and converts back."""
+    e = np.empty(12)
+    F = np.empty(6)
+    h2 = 0.5 * h
+    h6 = h / 6.0
+    for i in range(12):
+        out[i] = x[i]
+    for k in range(substeps):
+        t = t0 + k * h
+        vn, ve, vd = ck.velocity(cf, out[6], out[7], out[8], t)
+        bu, bv, bw = _to_body(out[9], out[10], out[11], vn, ve, vd)
+        out[0] -= bu
+        out[1] -= bv
+        out[2] -= bw
+        _water_stage(out, u, pk, cf, t, k1, e, F)
+        for i in range(12):
+            tmp[i] = out[i] + h2 * k1[i]
+        _water_stage(tmp, u, pk, cf, t + h2, k2, e, F)
+        for i in range(12):
+            tmp[i] = out[i] + h2 * k2[i]
+        _water_stage(tmp, u, pk, cf, t + h2, k3, e, F)
+        for i in range(12):
+            tmp[i] = out[i] + h * k3[i]
+        _water_stage(tmp, u, pk, cf, t + h, k4, e, F)
+        for i in range(12):
+            out[i] = out[i] + h6 * ((k1[i] + 2.0 * (k2[i] + k3[i])) + k4[i])
+        vn, ve, vd = ck.velocity(cf, out[6], out[7], out[8], t + h)
+        bu, bv, bw = _to_body(out[9], out[10], out[11], vn, ve, vd)
+        out[0] += bu
+        out[1] += bv
+        out[2] += bw
+
+
+@njit(cache=True, nogil=True)
+def rk4_current(x, u, dt, substeps, pk, cf, t0):
+    """:func:`rk4` in the current field ``cf`` (comms/ocean/current_kernel.py) from time ``t0``."""
+    out = np.empty(12)
+    w = np.empty((5, 12))
+    _rk4_row_current(x, u, dt / substeps, substeps, pk, cf, t0, out, w[0], w[1], w[2], w[3], w[4])
+    return out
+
+
+@njit(cache=True, nogil=True)
+def body_current(X, C):
+    """``(N, 3)``: each row's inertial current ``C`` (N, 3) in the body axes of state ``X`` (N, 12)."""
+    N = X.shape[0]
+    out = np.empty((N, 3))
+    for i in range(N):
+        a, b, c = _to_body(X[i, 9], X[i, 10], X[i, 11], C[i, 0], C[i, 1], C[i, 2])
+        out[i, 0] = a
+        out[i, 1] = b
+        out[i, 2] = c
+    return out
+
+
 def as_inputs(u) -> np.ndarray:
     """Actuators ``(3,)|(5,)|(N,3)|(N,5)`` as a C-contiguous float64 ``(M, 5)`` array (bow planes 0)."""
     u = np.asarray(u, dtype=np.float64)
@@ -417,4 +504,5 @@ def as_inputs(u) -> np.ndarray:
     return out
 
 
-__all__ = ["as_inputs", "deriv_into", "derivative_batch", "pack", "rk4", "rk4_batch", "rk4_cols"]
+__all__ = ["as_inputs", "body_current", "deriv_into", "derivative_batch", "pack", "rk4", "rk4_batch", "rk4_cols",
+           "rk4_current"]
