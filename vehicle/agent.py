@@ -317,7 +317,7 @@ class VehicleAgent:
         f, parts = total_force(pos, vel, self.waypoint, self.obstacles, self.peers.positions(),
                                self.sc.guidance, rotor_state=self.rotor_state)
         self.rotor_state = parts.rotor_state
-        cmd = self.water.command(f, xh, vel, self.ukf, self.sc.guidance)   # crab angle in a current
+        cmd = self.water.command(f, xh, self.ukf, self.sc.guidance)   # crab angle in a current
         self.cmd = cmd  # type: ignore[assignment]  # this sample's command (for an intent block)
         u_act, self.ctrl = autopilot(self.water.relative(xh, self.ukf), cmd, self.depth_c, self.ctrl,
                                      self.sc.control, self.plant)
@@ -348,7 +348,7 @@ class VehicleAgent:
                      peer_cov=peers.position_covs(),
                      peer_age=peers.ages(t),
                      used=getattr(report, "used", None), gated=getattr(report, "gated", None),
-                     nobs=len(self.obstacles), **self.water.log_fields(self.x, self.ukf, t))
+                     nobs=len(self.obstacles), **self.water.log_fields(self.x, self.ukf, t, cmd))
 
         xn = rk4_step(self.plant.rhs, self.x, self.u_act, self.T, substeps=self.plant_substeps,
                       field=self.water.field, t=t)

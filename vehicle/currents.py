@@ -15,7 +15,7 @@ from comms.ocean.currents import CurrentField, build_field
 from vehicle.dynamics import body_from_inertial
 from vehicle.estimation.current_ukf import CurrentSPUKF
 from vehicle.guidance.conditioning import condition
-from vehicle.guidance.crab import condition_over_ground
+from vehicle.guidance.crab import course_and_crab
 from vehicle.sensors import SensorParams
 from vehicle.state import PSI, R, U
 
@@ -82,22 +82,26 @@ class VehicleCurrents:
         xr[0:3] -= body_from_inertial(xr, c)
         return xr
 
-    def command(self, f, xh: np.ndarray, vel_ground: np.ndarray, ukf, params):
-        """The conditioned command: over ground with the crab angle when estimating, else Table 3."""
+    def command(self, f, xh: np.ndarray, ukf, params):
+        """The conditioned command (Table 3). Estimating a current, the conditioning shapes the
+        velocity through the water from the water-relative surge, so the heading command is the
+        desired course over ground minus the crab angle (vehicle/guidance/crab.py)."""
         if not self.estimating:
             return condition(f, xh[U], xh[PSI], xh[R], params)
         xr = self.relative(xh, ukf)
-        return condition_over_ground(f, vel_ground, xr[U], xh[PSI], xh[R], ukf.current, params)
+        return condition(f, xr[U], xh[PSI], xh[R], params)
 
-    def log_fields(self, x: np.ndarray, ukf, t: float) -> dict:
+    def log_fields(self, x: np.ndarray, ukf, t: float, cmd=None) -> dict:
         """Extra fields of a step record: the true and the estimated current (none in still water
         without estimation, so today's records are unchanged)."""
         if self.field is None and not self.estimating:
             return {}
-        out = {"cur": self.truth_at(x, t)[0:2]}
+        out: dict[str, object] = {"cur": self.truth_at(x, t)[0:2]}
         if self.estimating:
             out["cur_hat"] = ukf.current
             out["cur_var"] = np.diag(ukf.Pa)[12:14]
+            if cmd is not None:
+                out["crab"] = course_and_crab(cmd.u_c, cmd.psi_c, ukf.current)[1]
         return out
 
 

@@ -23,11 +23,14 @@ from typing import Any
 
 import numpy as np
 
+from vehicle import kernels
 from vehicle.dynamics import AUVParams, body_from_inertial
 from vehicle.estimation.psd import ensure_pd, symmetrize
 from vehicle.estimation.sigma import AngleAware, BatchedMerweSigmaPoints, cross_covariance, unscented_transform
 from vehicle.estimation.ukf import UKFParams, UpdateReport
 from vehicle.integrator import rk4_step
+from vehicle.kernels import plant as kplant
+from vehicle.kernels import ukf_current as kuc
 from vehicle.state import ANGLE_STATES, N_STATES
 
 N_AUG = N_STATES + 2
@@ -83,7 +86,12 @@ class CurrentSPUKF:
             "used": np.zeros(N_STATES, dtype=int), "nan_dropped": np.zeros(N_STATES, dtype=int),
             "gated": np.zeros(N_STATES, dtype=int),
         }
-        self._consecutive_gated = np.zeros(N_STATES, dtype=int)
+        self._consecutive_gated = np.zeros(N_STATES, dtype=np.int64)
+        self._c = params.alpha ** 2 * (N_AUG + params.kappa)          # n + lambda
+        self._Wm = np.ascontiguousarray(self.Wm, dtype=np.float64)
+        self._Wc = np.ascontiguousarray(self.Wc, dtype=np.float64)
+        self._Qc = np.ascontiguousarray(self.Q)
+        self._Rc = np.ascontiguousarray(self.R)
 
     # -- views ---------------------------------------------------------------------------------
     @property
@@ -108,15 +116,18 @@ class CurrentSPUKF:
             self.counts["repairs"] = self.repairs
         self.Pa = P
 
+    def _repair(self) -> None:
+        w, V = np.linalg.eigh(symmetrize(self.Pa))
+        top = float(np.max(np.abs(w))) or 1.0
+        self.Pa = symmetrize((V * np.maximum(w, 1e-9 * top)) @ V.T)
+        self.repairs += 1
+        self.counts["repairs"] = self.repairs
+
     def _sigma_points(self) -> np.ndarray:
         try:
             return self.points.sigma_points(self.xa, self.Pa)
         except np.linalg.LinAlgError:
-            w, V = np.linalg.eigh(symmetrize(self.Pa))
-            top = float(np.max(np.abs(w))) or 1.0
-            self.Pa = symmetrize((V * np.maximum(w, 1e-9 * top)) @ V.T)
-            self.repairs += 1
-            self.counts["repairs"] = self.repairs
+            self._repair()
             return self.points.sigma_points(self.xa, self.Pa)
 
     @staticmethod
@@ -130,6 +141,9 @@ class CurrentSPUKF:
         u = np.asarray(u_act, dtype=float)
         if u.ndim != 1 or u.shape[0] not in (3, 5) or not np.all(np.isfinite(u)):
             raise ValueError("u_act must be a finite (3,) or (5,) actuator vector")
+        if kernels.compiled():
+            self._predict_compiled(u)
+            return
         with np.errstate(all="ignore"):
             X = self._sigma_points()
             Xf = X.copy()
@@ -159,6 +173,8 @@ class CurrentSPUKF:
         y = np.asarray(y, dtype=float)
         if y.shape != (N_STATES,):
             raise ValueError("y must have 12 channels")
+        if kernels.compiled():
+            return self._update_compiled(y)
         finite = np.isfinite(y)
         with np.errstate(all="ignore"):
             X = self._sigma_points()
@@ -199,6 +215,54 @@ class CurrentSPUKF:
         self.counts["nan_dropped"] += ~finite
         self.counts["gated"] += gated
         return UpdateReport(used=used, nan_dropped=~finite, gated=gated, innovation=nu, S_diag=S_diag)
+
+    # -- compiled paths (vehicle/kernels/ukf_current.py), the same steps ----------------------------
+    def _predict_compiled(self, u: np.ndarray) -> None:
+        u5 = kplant.as_inputs(u)[0]
+        for attempt in range(2):
+            status, x, P, pd = kuc.predict(self.xa, self.Pa, u5, self._Wm, self._Wc, self._Qc, self._c,
+                                           self.dt, int(self.params.substeps), self.plant_params.packed)
+            if status != kuc.SIGMA_FAILED:
+                break
+            if attempt == 0:
+                self._repair()
+        self.counts["predict"] += 1
+        if status != kuc.OK:
+            self.counts["rejected_steps"] += 1
+            self._set_covariance(self.Pa + self.Q)
+            return
+        self.xa = x
+        if pd:
+            self.Pa = P
+        else:
+            self._set_covariance(P)
+
+    def _update_compiled(self, y: np.ndarray) -> UpdateReport:
+        g2 = float(self.params.gate_sigma) ** 2
+        release = int(self.params.gate_release)
+        for attempt in range(2):
+            status, x, P, pd, used, nan_dropped, gated, nu, S_diag = kuc.update(
+                self.xa, self.Pa, y, self._Rc, self._Wm, self._Wc, self._c, g2, self._consecutive_gated,
+                release, self.water_dvl)
+            if status != kuc.SIGMA_FAILED:
+                break
+            if attempt == 0:
+                self._repair()
+        if status == kuc.OK:
+            if used.any():
+                self.xa = x
+                if pd:
+                    self.Pa = P
+                else:
+                    self._set_covariance(P)
+        else:
+            self.counts["rejected_steps"] += 1
+            used = np.zeros(N_STATES, dtype=bool)
+        self.counts["update"] += 1
+        self.counts["used"] += used
+        self.counts["nan_dropped"] += nan_dropped
+        self.counts["gated"] += gated
+        return UpdateReport(used=used, nan_dropped=nan_dropped, gated=gated, innovation=nu, S_diag=S_diag)
 
 
 __all__ = ["CurrentSPUKF", "propagate_in_uniform_current", "N_AUG"]
