@@ -9,15 +9,29 @@ run is bit for bit what it was.
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
+from comms.ocean import current_kernel as ck
 from comms.ocean.currents import CurrentField, build_field
-from vehicle.dynamics import body_from_inertial
+from vehicle import kernels
 from vehicle.estimation.current_ukf import CurrentSPUKF
 from vehicle.guidance.conditioning import condition
 from vehicle.guidance.crab import course_and_crab
 from vehicle.sensors import SensorParams
 from vehicle.state import PSI, R, U
+
+
+def _body(x, n: float, e: float, d: float) -> np.ndarray:
+    """``R(phi, theta, psi)^T (n, e, d)`` for one state (``vehicle.dynamics.body_from_inertial``)."""
+    cphi, sphi = math.cos(x[9]), math.sin(x[9])
+    cth, sth = math.cos(x[10]), math.sin(x[10])
+    cpsi, spsi = math.cos(x[11]), math.sin(x[11])
+    b0 = n * cpsi + e * spsi
+    a1 = -n * spsi + e * cpsi
+    a2 = b0 * sth + d * cth
+    return np.array([b0 * cth - d * sth, a1 * cphi + a2 * sphi, -a1 * sphi + a2 * cphi])
 
 
 class VehicleCurrents:
@@ -43,6 +57,8 @@ class VehicleCurrents:
         """The true inertial current (3,) at the vehicle (zeros in still water)."""
         if self.field is None:
             return np.zeros(3)
+        if kernels.compiled():
+            return np.array(ck.velocity(self.field.packed, float(x[6]), float(x[7]), float(x[8]), float(t)))
         return self.field.velocity(np.asarray(x[6:9], float), t)
 
     def initial(self, x0: np.ndarray) -> np.ndarray:
@@ -50,7 +66,7 @@ class VehicleCurrents:
         if self.field is None:
             return x0
         x = x0.copy()
-        x[0:3] += body_from_inertial(x, self.truth_at(x, 0.0))
+        x[0:3] += _body(x, *self.truth_at(x, 0.0))
         return x
 
     def sensed(self, x: np.ndarray, t: float) -> np.ndarray:
@@ -59,7 +75,7 @@ class VehicleCurrents:
         if not self.water_dvl or self.field is None:
             return x
         xs = x.copy()
-        xs[0:3] -= body_from_inertial(x, self.truth_at(x, t))
+        xs[0:3] -= _body(x, *self.truth_at(x, t))
         return xs
 
     def estimator(self, scenario, plant, x0: np.ndarray, T: float):
@@ -77,9 +93,8 @@ class VehicleCurrents:
         if not self.estimating:
             return xh
         xr = np.array(xh, dtype=float)
-        c = np.zeros(3)
-        c[0:2] = ukf.current
-        xr[0:3] -= body_from_inertial(xr, c)
+        c = ukf.current
+        xr[0:3] -= _body(xr, float(c[0]), float(c[1]), 0.0)
         return xr
 
     def command(self, f, xh: np.ndarray, ukf, params):

@@ -478,19 +478,6 @@ def rk4_current(x, u, dt, substeps, pk, cf, t0):
     return out
 
 
-@njit(cache=True, nogil=True)
-def body_current(X, C):
-    """``(N, 3)``: each row's inertial current ``C`` (N, 3) in the body axes of state ``X`` (N, 12)."""
-    N = X.shape[0]
-    out = np.empty((N, 3))
-    for i in range(N):
-        a, b, c = _to_body(X[i, 9], X[i, 10], X[i, 11], C[i, 0], C[i, 1], C[i, 2])
-        out[i, 0] = a
-        out[i, 1] = b
-        out[i, 2] = c
-    return out
-
-
 def as_inputs(u) -> np.ndarray:
     """Actuators ``(3,)|(5,)|(N,3)|(N,5)`` as a C-contiguous float64 ``(M, 5)`` array (bow planes 0)."""
     u = np.asarray(u, dtype=np.float64)
@@ -504,5 +491,5 @@ def as_inputs(u) -> np.ndarray:
     return out
 
 
-__all__ = ["as_inputs", "body_current", "deriv_into", "derivative_batch", "pack", "rk4", "rk4_batch", "rk4_cols",
+__all__ = ["as_inputs", "deriv_into", "derivative_batch", "pack", "rk4", "rk4_batch", "rk4_cols",
            "rk4_current"]

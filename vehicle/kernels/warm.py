@@ -66,6 +66,7 @@ def _direct(scenario) -> None:
     rk4_step(f, np.stack([x, x]), u, 0.1, 1)                  # rk4_cols
     rk4_step(f, np.stack([x, x]), np.stack([u, u]), 0.1, 1)   # rk4_batch
     vpeers.cv_predict(np.zeros(4), np.eye(4), 1.0, 1.0, 0.01)  # a one-vehicle scenario hears nobody
+    _currents(plant, f, x, u)
 
     params = scenario.guidance
     obstacles = list(scenario.obstacles)
@@ -84,6 +85,24 @@ def _direct(scenario) -> None:
     kg.lattice_potential(0.0, 0.0, peers, np.ones(1, dtype=np.bool_), p)
     if obstacles:
         signed_distances(obstacles, np.zeros((2, 2)))          # the world's clearance (world/model.py)
+
+
+def _currents(plant, f, x, u) -> None:
+    """The current kernels (issue 21): the plant in a field (every kind shares one signature) and
+    the 14-state filter, so a scenario with a current compiles nothing mid-run either."""
+    from comms.ocean.currents import FieldContext, OceanParams, build_field
+    from vehicle.estimation import UKFParams
+    from vehicle.estimation.current_ukf import CurrentSPUKF
+    from vehicle.integrator import rk4_step
+
+    field = build_field(OceanParams(current="uniform", speed_m_s=0.1),
+                        FieldContext(0, (0.0, 1.0, 0.0, 1.0), (0.0, 1.0), 1.0))
+    rk4_step(f, x, u, 0.1, 1, field=field, t=0.0)             # rk4_current, current_kernel.velocity
+    field.velocity_compiled(np.zeros((1, 3)), 0.0)             # current_kernel.velocities
+    for water in (False, True):
+        ukf = CurrentSPUKF(UKFParams(), plant, x, dt=0.2, water_dvl=water)
+        ukf.predict(u[:3])
+        ukf.update(x.copy())
 
 
 def run(scenario=None) -> float:

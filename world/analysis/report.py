@@ -9,6 +9,8 @@ Figures (matplotlib, Agg backend; chart view: east on the horizontal axis, north
 - ``peers.png``      peer-position belief error and age of information over time
 - ``comms.png``      per-link timeline of messages (delivered / dropped by reason) and latency
 - ``frames.png``     frames on a time axis per vehicle: airtime bars, collisions visible (issue 12)
+- ``currents.png``   runs with moving water only (issue 21): the current field (arrows under the
+                     paths, at the start) and each vehicle's estimated current against the truth
 """
 from __future__ import annotations
 
@@ -315,6 +317,55 @@ def fig_frames(a: Analysis, path: Path) -> Path:
     return _save(fig, path)
 
 
+def fig_currents(a: Analysis, path: Path) -> Path | None:
+    """The field under the paths and the estimated currents; None (no file) in still water."""
+    from world.analysis.currents_view import arrow_grid, current_series, run_field
+    field, sc = run_field(a.run_dir)
+    cs = {vid: current_series(s.rows) for vid, s in a.series.items()}
+    if field is None and not any(v is not None for v in cs.values()):
+        return None
+    plt = _plt()
+    fig, (ax, bx) = plt.subplots(1, 2, figsize=(13, 5.8), layout="constrained", width_ratios=(1.0, 1.2))
+    col = _colors(a.truth.ids)
+    pts = [s.x[:, IX:IY + 1] for s in a.series.values() if len(s.t)]
+    allxy = np.vstack(pts + [np.asarray(a.ctx.waypoint, float)[None, :]])
+    allxy = allxy[np.all(np.isfinite(allxy), axis=1)]
+    span = max(float(np.ptp(allxy[:, 0])), float(np.ptp(allxy[:, 1])), 50.0)
+    cx, cy = float(allxy[:, 0].mean()), float(allxy[:, 1].mean())
+    h = 0.6 * span                                  # a square around the paths: arrows fill the map
+    bounds = (cx - h, cx + h, cy - h, cy + h)
+    for d in a.ctx.obstacle_dicts:
+        o = obstacle_outline(d)
+        ax.fill(o[:, 1], o[:, 0], color="0.8", ec="0.4", lw=0.8)
+    if field is not None and sc is not None:
+        g = arrow_grid(field, bounds, sc.mission.depth_m, 0.0)
+        q = ax.quiver(g[:, 1], g[:, 0], g[:, 3], g[:, 2], color="tab:blue", alpha=0.55, angles="uv", width=0.003)
+        ax.quiverkey(q, 0.08, 0.03, 0.3, "0.3 m/s", labelpos="E", fontproperties={"size": 8})
+    for vid, s in a.series.items():
+        if len(s.t):
+            ax.plot(s.x[:, IY], s.x[:, IX], color=col[vid], lw=1.1, label=f"vehicle {vid}")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("east y (m)")
+    ax.set_ylabel("north x (m)")
+    ax.set_title(_title(a, f"current ({sc.ocean.current if sc else '?'}) under the paths, t = 0"))
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="best", fontsize=7)
+    for vid, c in cs.items():
+        if c is None:
+            continue
+        for k, ls, name in ((0, "-", "north"), (1, "--", "east")):
+            bx.plot(c["t"], c["cur_hat"][:, k], color=col[vid], ls=ls, lw=1.0,
+                    label=f"{vid} {name}" if vid == a.truth.ids[0] else None)
+            bx.plot(c["t"], c["cur"][:, k], color="k", ls=ls, lw=0.7, alpha=0.6)
+    bx.plot([], [], "k-", lw=0.7, label="truth at the vehicle")
+    bx.set_xlabel("time (s)")
+    bx.set_ylabel("current (m/s)")
+    bx.set_title("estimated current per vehicle (colour; solid north, dashed east)")
+    bx.grid(True, alpha=0.3)
+    bx.legend(loc="best", fontsize=7)
+    return _save(fig, path)
+
+
 FIGURES = {   # file name -> (builder, caption)
     "paths.png": (fig_paths, "True paths over the obstacle map (east right, north up, metres)."),
     "speeds.png": (fig_speeds, "True surge speed (solid) and commanded speed (dotted)."),
@@ -325,6 +376,8 @@ FIGURES = {   # file name -> (builder, caption)
     "frames.png": (fig_frames, ("Frames on a time axis per vehicle: airtime bars of what it sent "
                                 "(colour: what its receivers made of them) and of what it received "
                                 "(colour: outcome); collisions show as overlapping red bars.")),
+    "currents.png": (fig_currents, ("The current field under the paths (arrows, at t = 0) and each vehicle's "
+                                    "estimated current (north solid, east dashed) against the truth at it.")),
 }
 
 
@@ -399,8 +452,8 @@ def write_report(run_dir: Path) -> Path:
     figdir.mkdir(exist_ok=True)
     made = []
     for name, (builder, _) in FIGURES.items():
-        builder(a, figdir / name)
-        made.append(name)
+        if builder(a, figdir / name) is not None:      # fig_currents draws nothing in still water
+            made.append(name)
     out = folder.report
     out.write_text(report_markdown(metrics, made))
     return out

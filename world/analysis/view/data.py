@@ -14,6 +14,10 @@ in metres, angles in radians, times in seconds of simulated time::
                 "p": {"<id>": [[peer, x, y, Cxx, Cxy, Cyy, age], ...]}}]     that vehicle's beliefs
     frames    [[t_send, t_end, sender, receiver, reason, delivered, sx, sy, rx, ry], ...]
     series    {"t": [...], "formation": [...], "aoi": [...], "delivered": [...]}   (null = no value)
+    currents  (runs with moving water only, issue 21) {"kind", "t": [t, ...],
+               "arrows": [[[x, y, v_n, v_e], ...], ...]}   the field at the mission depth, one grid
+               per snapshot time (one for a steady field, every 30 s otherwise); each sample then
+               carries "c": {"<id>": [c_n, c_e]}, that vehicle's estimated current
 
 ``frames`` are every acoustic frame a receiver's channel/medium considered (its ``rx`` log
 records): ``t_end`` is the arrival time when it was delivered; otherwise the record's own ``t_end``
@@ -208,6 +212,8 @@ def build_view(run_dir: Path, *, dt: float = 1.0, window_s: float = 30.0, linger
             pd = np.asarray(rec.get("Pdiag") or [np.nan] * 12, float)
             samples[k]["v"][str(vid)] = sample_row(x, xh, pd, rec.get("Pxy"))
             samples[k]["p"][str(vid)] = peer_rows(rec)
+            if rec.get("cur_hat") is not None:
+                samples[k].setdefault("c", {})[str(vid)] = [_r(rec["cur_hat"][0], 4), _r(rec["cur_hat"][1], 4)]
     frames = frames_from_logs(a.logs, a.series, _sound_speed(a.ctx.channel))
     tg = np.asarray(grid, float)
     # mean age of information over every (observer, peer) belief at each grid time
@@ -226,4 +232,29 @@ def build_view(run_dir: Path, *, dt: float = 1.0, window_s: float = 30.0, linger
            "series": {"t": grid, "formation": formation, "aoi": aoi,
                       "delivered": delivered_window(frames, tg, window_s), "window_s": window_s}}
     doc["meta"]["ids"] = ids
+    cur = current_layer(run_dir, samples, a.ctx.waypoint)
+    if cur is not None:
+        doc["currents"] = cur
     return doc
+
+
+STEADY_KINDS = ("uniform", "shear")
+
+
+def current_layer(run_dir: Path, samples: list[dict], waypoint, snapshot_s: float = 30.0) -> dict | None:
+    """The ``currents`` entry of the view document (module docstring), None in still water."""
+    from world.analysis.currents_view import arrow_grid, run_field
+    field, sc = run_field(run_dir)
+    if field is None or sc is None:
+        return None
+    xy = [(r[0], r[1]) for smp in samples for r in smp["v"].values() if r[0] is not None and r[1] is not None]
+    xy.append((float(waypoint[0]), float(waypoint[1])))
+    P = np.asarray(xy, float)
+    pad = 0.15 * max(float(np.ptp(P[:, 0])), float(np.ptp(P[:, 1])), 50.0)
+    bounds = (P[:, 0].min() - pad, P[:, 0].max() + pad, P[:, 1].min() - pad, P[:, 1].max() + pad)
+    t_end = samples[-1]["t"] if samples else 0.0
+    steady = sc.ocean.current in STEADY_KINDS or (sc.ocean.current == "file" and field.packed[5].shape[1] == 1)
+    times = [0.0] if steady else [float(t) for t in np.arange(0.0, t_end + 1e-9, snapshot_s)] or [0.0]
+    arrows = [[[_r(v, 2) if i < 2 else _r(v, 4) for i, v in enumerate(row)]
+               for row in arrow_grid(field, bounds, sc.mission.depth_m, t)] for t in times]
+    return {"kind": sc.ocean.current, "t": times, "arrows": arrows}
