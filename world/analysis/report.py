@@ -376,6 +376,8 @@ FIGURES = {   # file name -> (builder, caption)
     "frames.png": (fig_frames, ("Frames on a time axis per vehicle: airtime bars of what it sent "
                                 "(colour: what its receivers made of them) and of what it received "
                                 "(colour: outcome); collisions show as overlapping red bars.")),
+}
+OPTIONAL_FIGURES = {   # drawn only when their builder has something to draw (it returns None otherwise)
     "currents.png": (fig_currents, ("The current field under the paths (arrows, at t = 0) and each vehicle's "
                                     "estimated current (north solid, east dashed) against the truth at it.")),
 }
@@ -433,7 +435,7 @@ def report_markdown(m: dict, figures: list[str]) -> str:
                      f"{_fmt(v['formation_error_final'])} | {_fmt(v.get('pos_rmse_m'))} |")
     lines += ["", "## Figures", ""]
     for name in figures:
-        lines += [f"![{name}](figures/{name})", "", FIGURES[name][1], ""]
+        lines += [f"![{name}](figures/{name})", "", {**FIGURES, **OPTIONAL_FIGURES}[name][1], ""]
     if m.get("warnings"):
         lines += ["## Warnings", ""] + [f"- {w}" for w in m["warnings"]] + [""]
     lines += ["Definitions: docs/report.md in the auvfleet repository.", ""]
@@ -452,7 +454,10 @@ def write_report(run_dir: Path) -> Path:
     figdir.mkdir(exist_ok=True)
     made = []
     for name, (builder, _) in FIGURES.items():
-        if builder(a, figdir / name) is not None:      # fig_currents draws nothing in still water
+        builder(a, figdir / name)
+        made.append(name)
+    for name, (opt, _) in OPTIONAL_FIGURES.items():
+        if opt(a, figdir / name) is not None:          # fig_currents draws nothing in still water
             made.append(name)
     out = folder.report
     out.write_text(report_markdown(metrics, made))

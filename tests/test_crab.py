@@ -1,0 +1,45 @@
+"""Conditioning in a current (issue 21): the heading command is the desired course over ground
+minus the crab angle, and the course holds.
+
+Kinematic loop (no plant): the guidance asks for 1.5 m/s due north over ground through a velocity
+feedback ``f = k (V_want - V_ground)`` (the shape of the field's damping term), the vehicle takes
+the conditioned command as its new velocity through the water, the water moves east at 0.3 m/s.
+The ground velocity settles at the one asked for, so the water velocity is (1.5, -0.3): the heading
+at ``-atan(0.3 / 1.5)`` (crab to port), the speed through the water ``hypot(1.5, 0.3)``, the course
+over ground north; ``course_and_crab`` reports that angle.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from vehicle.guidance.conditioning import condition
+from vehicle.guidance.crab import course_and_crab
+from vehicle.guidance.params import GuidanceParams
+
+pytestmark = pytest.mark.unit
+
+
+def test_heading_crabs_into_a_cross_current_and_the_course_holds():
+    g = GuidanceParams()
+    c = np.array([0.0, 0.3])
+    want = np.array([1.5, 0.0])
+    u, psi, r = 1.5, 0.0, 0.0
+    for _ in range(600):                                    # 120 s at T = 0.2 s
+        vg = u * np.array([math.cos(psi), math.sin(psi)]) + c
+        cmd = condition(0.5 * (want - vg), u, psi, r, g)     # conditioned in the water frame
+        u, r, psi = cmd.u_c, cmd.r_c, cmd.psi_c
+    chi, beta = course_and_crab(cmd.u_c, cmd.psi_c, c)
+    crab = math.atan2(0.3, 1.5)
+    assert psi == pytest.approx(-crab, abs=2e-3)             # heading = course - crab
+    assert chi == pytest.approx(0.0, abs=2e-3)               # the course over ground holds north
+    assert beta == pytest.approx(crab, abs=2e-3)
+    assert u == pytest.approx(math.hypot(1.5, 0.3), abs=2e-3)                     # through the water
+    assert u * np.array([math.cos(psi), math.sin(psi)]) + c == pytest.approx([1.5, 0.0], abs=2e-3)
+
+
+def test_course_and_crab_in_still_water_is_the_heading():
+    assert course_and_crab(1.2, 0.7, (0.0, 0.0)) == (pytest.approx(0.7), pytest.approx(0.0))
+    assert course_and_crab(0.0, 0.7, (0.0, 0.0)) == (0.7, 0.0)
