@@ -221,3 +221,22 @@ def test_none_keeps_the_still_water_step_bit_for_bit():
     u = np.array([0.1, 0.0, 120.0])
     assert np.array_equal(rk4_step(P.rhs, x, u, 0.2, 2, field=none, t=5.0), rk4_step(P.rhs, x, u, 0.2, 2))
     assert none.packed[0][0] == ck.NONE
+
+
+@pytest.mark.slow
+def test_netcdf4_copernicus_layout(tmp_path):
+    """A NetCDF4 (HDF5) file laid out as Copernicus Marine ships it: uo/vo, latitude/longitude,
+    depth, CF datetimes (read through h5netcdf, the [ocean] extra)."""
+    xr = pytest.importorskip("xarray")
+    shape = (2, 2, 5, 4)
+    ds = xr.Dataset({"uo": (("time", "depth", "latitude", "longitude"), np.full(shape, 0.2), {"units": "m s-1"}),
+                     "vo": (("time", "depth", "latitude", "longitude"), np.full(shape, -0.1), {"units": "m s-1"})},
+                    coords={"time": np.array(["2026-01-01T00:00", "2026-01-01T01:00"], dtype="datetime64[ns]"),
+                            "depth": [0.0, 30.0], "latitude": np.linspace(42.99, 43.02, 5),
+                            "longitude": np.linspace(4.99, 5.01, 4)})
+    path = tmp_path / "cmems.nc"
+    ds.to_netcdf(path, engine="h5netcdf")
+    assert path.read_bytes()[:4] == b"\x89HDF"
+    ctx = FieldContext(seed=1, area=(-100.0, 700.0, -100.0, 130.0), depth_range=(5.0, 15.0), t_max_s=3600.0)
+    f = build_field(OceanParams(current="file", file=str(path), file_origin_lat_deg=43.0, file_origin_lon_deg=5.0), ctx)
+    np.testing.assert_allclose(f.velocity(np.array([[100.0, 10.0, 10.0]]), 600.0), [[-0.1, 0.2, 0.0]], atol=1e-12)

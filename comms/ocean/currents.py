@@ -19,7 +19,8 @@ Kinds (``current =``; one builder per kind in :data:`BUILDERS`):
   the run seed, so every vehicle process draws the same path; uniform in space, linear in time.
 - ``double_gyre``: Shadden, Lekien & Marsden (2005), scaled to the scenario: the domain
   ``[0, 2 L] x [0, L]`` (east x north) laid from ``gyre_origin`` (default: the scenario area's
-  south-west corner, ``L`` its north extent); ``speed_m_s`` is the peak speed ``pi A``.
+  south-west corner, ``L`` the larger of its north extent and half its east extent); ``speed_m_s``
+  is the peak speed ``pi A``.
 - ``file``: u, v (and optional w) of a CF-convention NetCDF file (``comms/ocean/current_file.py``).
 """
 from __future__ import annotations
