@@ -43,3 +43,21 @@ def test_heading_crabs_into_a_cross_current_and_the_course_holds():
 def test_course_and_crab_in_still_water_is_the_heading():
     assert course_and_crab(1.2, 0.7, (0.0, 0.0)) == (pytest.approx(0.7), pytest.approx(0.0))
     assert course_and_crab(0.0, 0.7, (0.0, 0.0)) == (0.7, 0.0)
+
+
+def test_intent_block_goes_over_ground_in_a_current():
+    """What a vehicle tells its peers' intent predictors is its course and speed over ground."""
+    from types import SimpleNamespace
+
+    from config.scenario import builtin_scenario, load_scenario
+    from vehicle.control import Command
+    from vehicle.currents import VehicleCurrents
+
+    sc = load_scenario(builtin_scenario("sim1_current")).for_vehicle(0)
+    water = VehicleCurrents(sc)
+    assert water.estimating and water.field is not None
+    cmd = Command(udot_c=0.0, u_c=math.hypot(1.5, 0.3), r_c=0.0, psi_c=-math.atan2(0.3, 1.5))
+    speed, course = water.over_ground(cmd, SimpleNamespace(current=np.array([0.0, 0.3])))
+    assert speed == pytest.approx(1.5) and course == pytest.approx(0.0, abs=1e-12)
+    still = VehicleCurrents(load_scenario(builtin_scenario("sim1")).for_vehicle(0))
+    assert not still.estimating and still.over_ground(cmd, None) == (cmd.u_c, cmd.psi_c)

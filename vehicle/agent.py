@@ -383,7 +383,8 @@ class VehicleAgent:
             f_par, f_perp = f[0] * c + f[1] * s_, -f[0] * s_ + f[1] * c
             threshold = g.park_force * g.unpark_factor if u < g.rest_speed else g.park_force
             parking = bool(math.hypot(f_par + g.damping * u, f_perp) < threshold)
-        return {"u_c": float(cmd.u_c), "psi_c": float(wrap_angle(cmd.psi_c)), "r_c": float(cmd.r_c),
+        u_c, psi_c = self.water.over_ground(cmd, self.ukf)    # in a current: speed and course over ground
+        return {"u_c": float(u_c), "psi_c": float(wrap_angle(psi_c)), "r_c": float(cmd.r_c),
                 "parking": parking}
 
     def report_payload(self, t: float, xh: np.ndarray, vel: np.ndarray, intent: dict | None = None) -> bytes:

@@ -106,6 +106,15 @@ class VehicleCurrents:
         xr = self.relative(xh, ukf)
         return condition(f, xr[U], xh[PSI], xh[R], params)
 
+    def over_ground(self, cmd, ukf) -> tuple[float, float]:
+        """``(speed, course)`` over ground of a command (what an intent block tells the peers, whose
+        predictors move over ground); the command's own (u_c, psi_c) when not estimating."""
+        if not self.estimating:
+            return cmd.u_c, cmd.psi_c
+        c = ukf.current
+        chi, _ = course_and_crab(cmd.u_c, cmd.psi_c, c)
+        return float(math.hypot(cmd.u_c * math.cos(cmd.psi_c) + c[0], cmd.u_c * math.sin(cmd.psi_c) + c[1])), chi
+
     def log_fields(self, x: np.ndarray, ukf, t: float, cmd=None) -> dict:
         """Extra fields of a step record: the true and the estimated current (none in still water
         without estimation, so today's records are unchanged)."""
