@@ -103,3 +103,15 @@ def test_issue_scenarios_load():
         base = load_scenario(builtin_scenario(f"sim{n}"))
         assert sc.vehicles == base.vehicles and sc.obstacles == base.obstacles
         assert base.ocean.current == "none"
+
+
+def test_a_time_varying_field_gets_a_snapshot_every_30_s(tmp_path):
+    from world.analysis.view.data import current_layer
+    text = builtin_scenario("sim1").read_text() + '\n[ocean]\ncurrent = "double_gyre"\nspeed_m_s = 0.3\n'
+    (tmp_path / "scenario.toml").write_text(text)
+    samples = [{"t": float(t), "v": {"0": [float(t), 0.0]}} for t in range(0, 121, 10)]
+    cur = current_layer(tmp_path, samples, (600.0, 15.0))
+    assert cur["kind"] == "double_gyre" and cur["t"] == [0.0, 30.0, 60.0, 90.0, 120.0]
+    a0, a1 = np.array(cur["arrows"][0], float), np.array(cur["arrows"][2], float)
+    assert a0.shape == a1.shape and np.abs(a0[:, 2:] - a1[:, 2:]).max() > 1e-3     # the gyre moves
+    assert np.hypot(a0[:, 2], a0[:, 3]).max() <= 0.3 + 1e-3

@@ -51,3 +51,4 @@ def test_still_water_run_has_no_current_layer(tmp_path):
     assert not (d / "figures" / "currents.png").exists()
     doc = build_view(d)
     assert "currents" not in doc and not any("c" in s for s in doc["samples"])
+
