@@ -181,6 +181,7 @@ def test_uniform_current_is_still_water_plus_vc_t_compiled():
     np.testing.assert_allclose(moving[:, 9:12], still[:, 9:12], atol=1e-9)
 
 
+@pytest.mark.slow
 def test_numpy_oracle_equals_compiled_in_a_current():
     a, b = _run(UNIFORM, 300, "numba"), _run(UNIFORM, 300, "numpy")
     np.testing.assert_allclose(a, b, rtol=0, atol=1e-10)
