@@ -61,3 +61,19 @@ def test_intent_block_goes_over_ground_in_a_current():
     assert speed == pytest.approx(1.5) and course == pytest.approx(0.0, abs=1e-12)
     still = VehicleCurrents(load_scenario(builtin_scenario("sim1")).for_vehicle(0))
     assert not still.estimating and still.over_ground(cmd, None) == (cmd.u_c, cmd.psi_c)
+
+
+def test_stem_current_turns_into_the_current_and_holds_station():
+    """Parking against the current (``park_against_current``): the command turns the heading into
+    the current at the rate limit and asks for the current's speed through the water."""
+    from vehicle.currents import stem_current
+    g = GuidanceParams()
+    c = np.array([0.4, 0.0])                                  # flowing north
+    psi, u = 0.0, 0.2                                         # heading north, slow
+    for _ in range(400):
+        cmd = stem_current(c, u, psi, g)
+        assert abs(cmd.r_c) <= g.r_max + 1e-12 and abs(cmd.udot_c) <= g.udot_max + 1e-12
+        psi, u = cmd.psi_c, cmd.u_c
+    assert abs(abs(psi) - math.pi) < 1e-9 and u == pytest.approx(0.4)
+    ground = u * np.array([math.cos(psi), math.sin(psi)]) + c
+    assert np.hypot(*ground) < 1e-9

@@ -15,12 +15,14 @@ import numpy as np
 
 from comms.ocean import current_kernel as ck
 from comms.ocean.currents import CurrentField, build_field
+from config.angles import wrap_angle
 from vehicle import kernels
 from vehicle.estimation.current_ukf import CurrentSPUKF
 from vehicle.guidance.conditioning import condition
 from vehicle.guidance.crab import course_and_crab
 from vehicle.sensors import SensorParams
-from vehicle.state import PSI, R, U
+from vehicle.control import Command
+from vehicle.state import PSI, R, U, V
 
 
 def _body(x, n: float, e: float, d: float) -> np.ndarray:
@@ -32,6 +34,19 @@ def _body(x, n: float, e: float, d: float) -> np.ndarray:
     a1 = -n * spsi + e * cpsi
     a2 = b0 * sth + d * cth
     return np.array([b0 * cth - d * sth, a1 * cphi + a2 * sphi, -a1 * sphi + a2 * cphi])
+
+
+def stem_current(current, u: float, psi: float, params) -> Command:
+    """Station keeping in a current: head into it at its speed (over ground at rest), within the
+    envelope's rate limits (``|psi_c - psi| <= T r_max``, ``|udot_c| <= udot_max``)."""
+    T = params.T
+    cn, ce = float(current[0]), float(current[1])
+    speed = min(math.hypot(cn, ce), params.u_max)
+    target = math.atan2(-ce, -cn) if speed > 0 else psi
+    turn = max(-T * params.r_max, min(T * params.r_max, float(wrap_angle(target - psi))))
+    u_prev = max(u, 0.0)
+    u_c = max(0.0, min(max(speed, u_prev - T * params.udot_max), u_prev + T * params.udot_max))
+    return Command(udot_c=(u_c - u_prev) / T, u_c=u_c, r_c=turn / T, psi_c=float(wrap_angle(psi + turn)))
 
 
 class VehicleCurrents:
@@ -104,7 +119,22 @@ class VehicleCurrents:
         if not self.estimating:
             return condition(f, xh[U], xh[PSI], xh[R], params)
         xr = self.relative(xh, ukf)
-        return condition(f, xr[U], xh[PSI], xh[R], params)
+        cmd = condition(f, xr[U], xh[PSI], xh[R], params)
+        if params.park_against_current and params.park_force > 0 and self._parking(f, xh, xr, ukf, params):
+            return stem_current(ukf.current, float(xr[U]), float(xh[PSI]), params)
+        return cmd
+
+    @staticmethod
+    def _parking(f, xh: np.ndarray, xr: np.ndarray, ukf, params) -> bool:
+        """The conditioning's parking test (``conditioning.park``) on the potential force: the
+        field's force plus the damping of the over-ground velocity it contains."""
+        c, s = math.cos(xh[PSI]), math.sin(xh[PSI])
+        vn = xh[U] * c - xh[V] * s
+        ve = xh[U] * s + xh[V] * c
+        fn, fe = float(f[0]) + params.damping * vn, float(f[1]) + params.damping * ve
+        u = max(float(xr[U]), 0.0)
+        threshold = params.park_force * params.unpark_factor if u < params.rest_speed else params.park_force
+        return math.hypot(fn, fe) < threshold
 
     def over_ground(self, cmd, ukf) -> tuple[float, float]:
         """``(speed, course)`` over ground of a command (what an intent block tells the peers, whose

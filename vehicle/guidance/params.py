@@ -90,6 +90,10 @@ class GuidanceParams:
                                  "a vehicle at rest (slower than rest_speed) leaves its parking spot only "
                                  "when the pull exceeds unpark_factor * park_force")
     rest_speed: float = param(0.05, "m/s", "ours", "below this speed a vehicle counts as at rest (parked)")
+    park_against_current: bool = param(False, "-", "ours (issue 21: station keeping)",
+                                       "in a current (estimated), a parked vehicle stems it (heads into the "
+                                       "estimated current at its speed: at rest over ground) instead of "
+                                       "stopping in the water and drifting; off = the conditioning's parking")
     turn_side_keep: float = param(0.3, "1", "ours",
                                   "a turn-around keeps the current turning side (sign of r) while the "
                                   "force is within asin(turn_side_keep) of dead astern")
