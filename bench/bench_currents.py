@@ -9,12 +9,14 @@ written to a temporary folder. Also printed: the plant step alone and the filter
 
     PYTHONPATH=. python bench/bench_currents.py [--samples 3000] [--repeat 3]
 
-On a shared machine the absolute numbers are noisy: the ratios are the result (best of --repeat).
+On a shared machine the absolute numbers are noisy: the ratios are the result (the three waters are
+measured in turn, --repeat rounds, and each keeps its best round).
 """
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import math
 import tempfile
 import time
 from pathlib import Path
@@ -83,19 +85,20 @@ def filter_step(sc, n: int = 2000) -> float:
 
 def main() -> None:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--samples", type=int, default=3000)
-    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--samples", type=int, default=1000)
+    ap.add_argument("--repeat", type=int, default=7)
     a = ap.parse_args()
     print(f"kernels: {kernels.backend()}; warm-up {kernels.warm_up():.1f} s")
     with tempfile.TemporaryDirectory() as d:
         scs = scenarios(Path(d))
         for sc in scs.values():                          # compile / load every path once
             per_sample(sc, 20)
-        rows = {}
-        for name, sc in scs.items():
-            rows[name] = (min(per_sample(sc, a.samples) for _ in range(a.repeat)),
-                          min(plant_step(sc) for _ in range(a.repeat)),
-                          min(filter_step(sc) for _ in range(a.repeat)))
+        best: dict[str, list[float]] = {name: [math.inf] * 3 for name in scs}
+        for _ in range(a.repeat):                        # interleaved, so a load change hits all three
+            for name, sc in scs.items():
+                got = (per_sample(sc, a.samples), plant_step(sc), filter_step(sc))
+                best[name] = [min(b, g) for b, g in zip(best[name], got)]
+        rows = {name: tuple(v) for name, v in best.items()}
     base = rows["none"]
     print("| water | CPU per vehicle-sample (us) | ratio | plant step (us) | ratio | filter step (us) | ratio |")
     print("|---|---|---|---|---|---|---|")
