@@ -13,7 +13,7 @@ Format (every section optional except ``[[vehicles]]``; unknown keys are errors)
                  kind = "modem_outage": vehicle, direction = "tx" | "rx" | "both", start_s, duration_s
                  kind = "partition": groups = [[0, 1], [2, 3]], start_s, duration_s
     [clock] [world] [plant] [measurement_noise] [process_noise] [estimator] [control]
-    [guidance] [escape] [peers] [channel] [logging] [zenoh] [sonar] [tracking]  -> the parameter dataclasses, see SECTIONS
+    [guidance] [escape] [peers] [channel] [logging] [zenoh] [sonar] [tracking] [ocean] [sensors]  -> the parameter dataclasses, see SECTIONS
 
 Errors are :class:`config.schema.ConfigError`, one line: ``FILE: KEY: problem``. Every cross-field
 rule is checked when a :class:`Scenario` is built (:meth:`Scenario.check`), so a scenario that
@@ -34,6 +34,7 @@ from comms.acoustic.rules import channel_problems
 from comms.channel import ChannelParams
 from comms.obstacles import Obstacle, obstacle_from_dict
 from comms.ocean.sonar import SonarParams
+from comms.ocean.currents import FieldContext, OceanParams, build_field
 from comms.runlog import LogParams
 from comms.zenoh_config import ZenohParams
 from config.fields import param
@@ -46,6 +47,7 @@ from vehicle.guidance.laws.flocking_params import FlockingParams
 from vehicle.guidance.params import GuidanceParams
 from vehicle.noise import MeasurementNoiseParams, ProcessNoiseParams
 from vehicle.peers import PeerParams
+from vehicle.sensors import SensorParams
 from vehicle.state import STATE_NAMES
 from vehicle.tracking import TrackerParams
 from world.clock import ClockParams
@@ -70,6 +72,8 @@ SECTIONS: dict[str, type] = {
     "zenoh": ZenohParams,
     "sonar": SonarParams,
     "tracking": TrackerParams,
+    "ocean": OceanParams,        # issue 21: the current field
+    "sensors": SensorParams,     # issue 21: the DVL's reference (bottom lock / water track)
 }
 
 MAX_PLANT_SUBSTEPS = 10_000       # plant RK4 steps per sample T
@@ -228,6 +232,9 @@ class VehicleBlocks:
     sonar: SonarParams
     tracking: TrackerParams
     escape: EscapeParams = field(default_factory=EscapeParams)   # concave-trap escape (issue 24)
+    ocean: OceanParams = field(default_factory=OceanParams)          # issue 21
+    sensors: SensorParams = field(default_factory=SensorParams)
+    ocean_context: FieldContext | None = None
 
     @property
     def spec(self) -> VehicleSpec:
@@ -276,6 +283,8 @@ class Scenario:
     zenoh: ZenohParams = _block("zenoh")
     sonar: SonarParams = _block("sonar")
     tracking: TrackerParams = _block("tracking")
+    ocean: OceanParams = _block("ocean")
+    sensors: SensorParams = _block("sensors")
     source: str = ""
 
     def __post_init__(self) -> None:
@@ -314,7 +323,21 @@ class Scenario:
                              process_noise=self.process_noise, estimator=self.estimator,
                              control=self.control, guidance=self.guidance, flocking=self.flocking,
                              peers=self.peers, channel=self.channel, logging=self.logging, sonar=self.sonar,
-                             tracking=self.tracking, escape=self.escape)
+                             tracking=self.tracking, escape=self.escape, ocean=self.ocean,
+                             sensors=self.sensors, ocean_context=self.field_context())
+
+    def field_context(self) -> FieldContext:
+        """What the current field needs of this scenario (issue 21): the seed, the area (starts and
+        way-point grown by ``ocean.area_margin_m``), the depth range (+-5 m about the vehicles' and
+        mission's depths) and the run time."""
+        pts = np.array([v.position for v in self.vehicles] + [self.mission.waypoint], float)
+        m = self.ocean.area_margin_m
+        depths = [v.depth_m for v in self.vehicles] + [self.mission.depth_m]
+        return FieldContext(seed=self.seed,
+                            area=(float(pts[:, 0].min() - m), float(pts[:, 0].max() + m),
+                                  float(pts[:, 1].min() - m), float(pts[:, 1].max() + m)),
+                            depth_range=(max(0.0, min(depths) - 5.0), max(depths) + 5.0),
+                            t_max_s=float(self.world.t_max_s))
 
     def for_world(self) -> WorldBlocks:
         return WorldBlocks(ids=tuple(self.ids), vehicles=self.vehicles, obstacles=self.obstacles,
@@ -376,6 +399,11 @@ class Scenario:
         # the MACs' slot rule and the modem's frame limit (issue 25: checked here, not at start-up)
         for key, problem in channel_problems(self.channel, T, intent=self.peers.predictor == "intent"):
             fail(key, problem)
+        if self.ocean.current == "file":
+            try:
+                build_field(self.ocean, self.field_context())
+            except ValueError as exc:
+                fail("ocean.file", str(exc))
         # geometric sanity: nothing may start inside an obstacle, the way-point must be free
         wp = np.asarray(self.mission.waypoint, float)
         for i, ob in enumerate(self.obstacles):
@@ -472,6 +500,10 @@ def parse_scenario(doc: dict, *, file: str = "<scenario>") -> Scenario:
             raise ConfigError(file, f"obstacles[{i}]", str(exc)) from None
     faults = tuple(build(FaultSpec, t, file=file, where=f"faults[{i}]")
                    for i, t in enumerate(_array_of_tables(doc, "faults", file)))
+    ocean = blocks["ocean"]
+    if ocean.file and not Path(ocean.file).is_absolute() and file != "<scenario>":
+        # a current file is found next to its scenario; the resolved copy carries the absolute path
+        blocks["ocean"] = dataclasses.replace(ocean, file=str((Path(file).parent / ocean.file).resolve()))
     return Scenario(run=run, mission=mission, criteria=criteria, vehicles=vehicles,
                     obstacles=tuple(obstacles), faults=faults, source=file, **blocks)
 

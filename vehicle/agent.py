@@ -46,8 +46,8 @@ from config.seeding import rng
 from vehicle import kernels
 from vehicle import state as S
 from vehicle.control import ControllerState, autopilot
+from vehicle.currents import VehicleCurrents
 from vehicle.estimation import SPUKF
-from vehicle.guidance.conditioning import condition
 from vehicle.guidance.escape import EscapeState, escape_one
 from vehicle.guidance.laws import LawInputs, law
 from vehicle.integrator import rk4_step
@@ -159,7 +159,8 @@ class VehicleAgent:
         self.plant_substeps = max(1, int(round(self.T / clock.plant_dt_s)))   # plant RK4 steps per sample
         self.log = log or (lambda kind, **f: None)
 
-        self.x = initial_state(spec)
+        self.water = VehicleCurrents(scenario)          # issue 21: current, DVL reference, filter
+        self.x = self.water.initial(initial_state(spec))
         self.noise = GaussMarkovBank(scenario.measurement_noise, rng(seed, "vehicle", vid, "measurement"), self.T)
         for f in scenario.faults:
             if getattr(f, "kind", "sensor") == "sensor" and f.vehicle == vid:
@@ -167,7 +168,8 @@ class VehicleAgent:
         self.faults = CommsFaults.from_specs(scenario.faults)
         self._comms_faults = bool(self.faults.outages or self.faults.partitions)
         self.proc = ProcessNoise(scenario.process_noise, rng(seed, "vehicle", vid, "process"), self.T)
-        self.ukf = SPUKF(scenario.estimator, self.plant, self.x.copy(), dt=self.T)
+        self.ukf = self.water.estimator(scenario, self.plant, self.x, self.T) or \
+            SPUKF(scenario.estimator, self.plant, self.x.copy(), dt=self.T)
         g = scenario.guidance
         self.peers = PeerTable(vid, scenario.peers, limits=Limits(udot_max=g.udot_max, r_max=g.r_max))
         self.links = {j: Link(scenario.channel, seed, j, vid) for j in scenario.ids if j != vid}
@@ -351,7 +353,7 @@ class VehicleAgent:
         self.peers.advance(t)
 
         noise = self.noise.sample(t)
-        y = measure(self.x, noise)
+        y = measure(self.water.sensed(self.x, t), noise)
         report = self.ukf.update(y)
         xh = self.ukf.x
         if self.tracker is not None:
@@ -371,9 +373,10 @@ class VehicleAgent:
         f, self.escape_state = escape_one(self.escape_state, t, pos, vel, f, self.waypoint, self.obstacles,
                                           self.sc.escape)    # concave-trap escape: inert unless stalled
         self.escape_samples += int(self.escape_state.mode[0])     # samples spent wall-following
-        cmd = condition(f, xh[S.U], xh[S.PSI], xh[S.R], self.sc.guidance)
+        cmd = self.water.command(f, xh, self.ukf, self.sc.guidance)   # crab angle in a current
         self.cmd = cmd  # type: ignore[assignment]  # this sample's command (for an intent block)
-        u_act, self.ctrl = autopilot(xh, cmd, self.depth_c, self.ctrl, self.sc.control, self.plant)
+        u_act, self.ctrl = autopilot(self.water.relative(xh, self.ukf), cmd, self.depth_c, self.ctrl,
+                                     self.sc.control, self.plant)
         self.u_act = np.asarray(u_act, float)
 
         msg: Frame | Estimate | None = None
@@ -406,9 +409,10 @@ class VehicleAgent:
                      peer_cov=pcov,
                      peer_age=page,
                      used=getattr(report, "used", None), gated=getattr(report, "gated", None),
-                     nobs=len(self.obstacles))
+                     nobs=len(self.obstacles), **self.water.log_fields(self.x, self.ukf, t, cmd))
 
-        xn = rk4_step(self.plant.rhs, self.x, self.u_act, self.T, substeps=self.plant_substeps)
+        xn = rk4_step(self.plant.rhs, self.x, self.u_act, self.T, substeps=self.plant_substeps,
+                      field=self.water.field, t=t)
         self.x = self.proc.apply(xn)
         self.ukf.predict(self.u_act)
         self.k_sample += 1
@@ -449,7 +453,8 @@ class VehicleAgent:
             f_par, f_perp = f[0] * c + f[1] * s_, -f[0] * s_ + f[1] * c
             threshold = g.park_force * g.unpark_factor if u < g.rest_speed else g.park_force
             parking = bool(math.hypot(f_par + g.damping * u, f_perp) < threshold)
-        return {"u_c": float(cmd.u_c), "psi_c": float(wrap_angle(cmd.psi_c)), "r_c": float(cmd.r_c),
+        u_c, psi_c = self.water.over_ground(cmd, self.ukf)    # in a current: speed and course over ground
+        return {"u_c": float(u_c), "psi_c": float(wrap_angle(psi_c)), "r_c": float(cmd.r_c),
                 "parking": parking}
 
     def report_payload(self, t: float, xh: np.ndarray, vel: np.ndarray, intent: dict | None = None) -> bytes:

@@ -66,6 +66,7 @@ def _direct(scenario) -> None:
     rk4_step(f, np.stack([x, x]), u, 0.1, 1)                  # rk4_cols
     rk4_step(f, np.stack([x, x]), np.stack([u, u]), 0.1, 1)   # rk4_batch
     vpeers.cv_predict(np.zeros(4), np.eye(4), 1.0, 1.0, 0.01)  # a one-vehicle scenario hears nobody
+    _currents(plant, f, x, u)
 
     params = scenario.guidance
     obstacles = list(scenario.obstacles)
@@ -89,6 +90,24 @@ def _direct(scenario) -> None:
     flk.accel_one(pos, vel, peers, peers, [], wp, np.zeros(2), scenario.flocking, params.f)
     flk.group_accel(np.stack([pos, peers[0]]), np.stack([vel, vel]), obstacles, wp, np.zeros(2),
                     scenario.flocking, params.f)                # the point-mass harness (2-D)
+
+
+def _currents(plant, f, x, u) -> None:
+    """The current kernels (issue 21): the plant in a field (every kind shares one signature) and
+    the 14-state filter, so a scenario with a current compiles nothing mid-run either."""
+    from comms.ocean.currents import FieldContext, OceanParams, build_field
+    from vehicle.estimation import UKFParams
+    from vehicle.estimation.current_ukf import CurrentSPUKF
+    from vehicle.integrator import rk4_step
+
+    field = build_field(OceanParams(current="uniform", speed_m_s=0.1),
+                        FieldContext(0, (0.0, 1.0, 0.0, 1.0), (0.0, 1.0), 1.0))
+    rk4_step(f, x, u, 0.1, 1, field=field, t=0.0)             # rk4_current, current_kernel.velocity
+    field.velocity_compiled(np.zeros((1, 3)), 0.0)             # current_kernel.velocities
+    for water in (False, True):
+        ukf = CurrentSPUKF(UKFParams(), plant, x, dt=0.2, water_dvl=water)
+        ukf.predict(u[:3])
+        ukf.update(x.copy())
 
 
 def run(scenario=None) -> float:
