@@ -83,7 +83,7 @@ def simulate(seed: int = SEED) -> dict:
         if shadow is None and t_next >= JUMP[0]:
             shadow = copy.deepcopy(ukf)
             ungated = copy.deepcopy(ukf)
-            ungated.params = dataclasses.replace(ukf.params, gate_sigma=1e9)
+            ungated.params = dataclasses.replace(ukf.params, gate_sigma=1e6)
         ukf.predict(u_act)
         rep = ukf.update(y)
         if shadow is not None and t_next < SHADOW_END:

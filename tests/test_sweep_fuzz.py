@@ -124,6 +124,8 @@ def oracle(seeds, mode, grid, overrides, scenario_text: str) -> list | None:
     from config.schema import ConfigError
     if not seeds or len(set(seeds)) != len(seeds) or min(seeds) < 0 or mode not in ("inprocess", "processes"):
         return None
+    if any(f"channel.{k}" in grid for k in grid if "." not in k):
+        return None                      # the same channel key swept twice (plain and dotted)
     base = tomllib.loads(scenario_text)
     out = []
     for combo in itertools.product(*grid.values()) if grid else [()]:

@@ -81,3 +81,15 @@ def test_dry_run_refuses_a_bad_experiment_with_one_line_exit_2(tmp_path, capsys)
     assert captured.out == ""
     (line,) = captured.err.strip().splitlines()
     assert line.startswith(f"error: {p}: overrides: clock.tick_s: modem = 'fsk80' needs")
+
+
+@pytest.mark.unit
+def test_a_channel_key_swept_twice_is_refused(tmp_path):
+    """Found by the long property test: `delay_s` and `channel.delay_s` in one [grid] name the same
+    key; the plan used to report a problem of one of them although the other set it."""
+    from world.runtime.sweep import load_experiment
+    p = tmp_path / "twice.toml"
+    p.write_text('[experiment]\nname = "twice"\nscenario = "sim1"\nseeds = [1]\n\n'
+                 '[grid]\ndelay_s = [1.0]\nchannel.delay_s = [0.0]\n')
+    with pytest.raises(ConfigError, match="grid.channel.delay_s: the same key as grid.delay_s"):
+        load_experiment(p)

@@ -94,6 +94,8 @@ def _dotted_axes(table: dict, file: str) -> tuple[dict, tuple[tuple[str, tuple[A
             raise ConfigError(file, f"grid.{key}", f"[{section}] has no key {name!r}")
         if not isinstance(values, list) or not values or len(set(map(repr, values))) != len(values):
             raise ConfigError(file, f"grid.{key}", "must be a non-empty list of distinct values")
+        if section == "channel" and name in plain:
+            raise ConfigError(file, f"grid.{key}", f"the same key as grid.{name} (a key is swept once)")
         axes.append((key, tuple(values)))
     return plain, tuple(axes)
 
