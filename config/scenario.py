@@ -23,6 +23,7 @@ every package's parameter classes.
 from __future__ import annotations
 
 import dataclasses
+import math
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -167,6 +168,9 @@ class FaultSpec:
             raise ValueError(f"unknown channels {bad}; choose from {list(STATE_NAMES)}")
         if not self.duration_s > 0 or not self.start_s >= 0:
             raise ValueError("start_s must be >= 0 and duration_s > 0")
+        if not (math.isfinite(self.start_s) and self.start_s + self.duration_s > self.start_s):
+            # issue 25 (found by the property test): start 1e300 swallows any duration
+            raise ValueError(f"start_s + duration_s must end after start_s (got {self.start_s!r} + {self.duration_s!r})")
         if self.direction not in ("tx", "rx", "both"):
             raise ValueError(f'direction must be "tx", "rx" or "both", got {self.direction!r}')
         if self.kind == "partition":

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import types
 import typing
 from typing import Any
 
@@ -72,6 +73,11 @@ def value_for(tp: Any, default: Any, choices: tuple | None = None, depth: int = 
         return st.one_of(st.sampled_from(choices), st.sampled_from(choices),
                          st.sampled_from(["", "none", choices[0].upper(), choices[0] + " "]), WRONG_TYPE)
     origin, args = typing.get_origin(tp), typing.get_args(tp)
+    if origin in (typing.Union, types.UnionType) and type(None) in args:
+        # ``X | None``: TOML has no None (absent is how a file says it), so values of X
+        inner = [a for a in args if a is not type(None)]
+        if len(inner) == 1:
+            return value_for(inner[0], default, choices, depth)
     if tp is bool:
         return st.one_of(st.booleans(), st.booleans(), st.sampled_from([0, 1, "true"]))
     if tp is int:
@@ -95,6 +101,8 @@ def value_for(tp: Any, default: Any, choices: tuple | None = None, depth: int = 
         return st.one_of(st.just(_plain(base)), _perturb(base, one), st.just(_plain(base[:-1])),
                          st.just(_plain(base + base[-1:])) if base else st.just([]),
                          floats_like(1.0), WRONG_TYPE)
+    if default is None:
+        return WRONG_TYPE
     return st.one_of(st.just(_plain(default)), WRONG_TYPE)
 
 

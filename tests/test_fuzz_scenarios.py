@@ -93,6 +93,8 @@ REGRESSIONS = {
                                        clock={"tick_s": 0.2, "plant_dt_s": 0.05},
                                        channel={"mac": "poll", "tdma_guard_s": 1.0},
                                        estimator={"gate_sigma": 1e300}),              # OverflowError
+    # found after the merge of milestone 3's branches (the long run in CI):
+    "fault_window_swallowed": {**base_doc(), "faults": [{"vehicle": 0, "start_s": 1e300}]},   # ValueError at start
 }
 
 
@@ -132,3 +134,16 @@ def test_validate_equals_run_long():
     prop()
     print(f"\ngenerated scenarios: {sum(tally.values())} ({dict(tally)})")
     assert tally["completed"] > 0 and tally["refused"] > 0
+
+
+@pytest.mark.unit
+def test_an_optional_field_gets_values_toml_can_hold():
+    """Found by the long run after the merge: ``[ocean] gyre_origin`` (``tuple | None``, default None)
+    was drawn as None, which a TOML file cannot hold; the strategy draws values of the tuple."""
+    from hypothesis import find
+
+    from comms.ocean.currents import OceanParams
+    from scenario_strategies import field_strategies
+    strat = field_strategies(OceanParams)["gyre_origin"]
+    with pytest.raises(Exception):                 # hypothesis.errors.NoSuchExample: None is never drawn
+        find(strat, lambda v: v is None)
