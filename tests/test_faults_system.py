@@ -15,7 +15,7 @@ import pytest
 from comms import keys
 from comms.messages import Estimate, encode
 from comms.monitor import member_zid
-from comms.session import open_session
+from comms.session import open_session, wait_matching
 from comms.zenoh_config import build_config
 from fleet_util import max_difference, trajectories
 from world.runtime.inprocess import run_inprocess
@@ -131,11 +131,12 @@ def test_garbage_on_the_fleet_keys_is_dropped_and_counted(short_sim1, tmp_path):
         conf = build_config(short_sim1.zenoh, role="client", endpoint=info["endpoint"],
                             run_id=info["run_id"], zid=member_zid(secret, info["run_id"], "tool", 0))
         with open_session(conf, retry_s=5.0) as s:
-            pubs = {}
+            pubs = {key: s.declare_publisher(key) for key, _ in garbage}
+            # a publisher's first puts can be lost before it knows its subscribers (ZENOH-NOTES):
+            # wait for them, as every process of the fleet does
+            wait_matching(list(pubs.values()), 10.0)
             for _ in range(3):
                 for key, payload in garbage:
-                    if key not in pubs:
-                        pubs[key] = s.declare_publisher(key)
                     pubs[key].put(payload)
         sent.set()
 

@@ -45,15 +45,22 @@ def run_inprocess(scenario, run_dir: Path, *, progress=None, key: bytes | None =
             for vid in tick.alive:
                 agent = agents[vid]
                 sensing = held[vid]
-                for m in vehicle_tick(agent, sensing, tick.alive, heard):
-                    in_flight.append(encode(m, key))
+                try:
+                    sent = [encode(m, key) for m in vehicle_tick(agent, sensing, tick.alive, heard)]
+                except Exception as exc:   # noqa: BLE001 -- as a vehicle process that dies: the world
+                    # sees a death (one line, the run goes on without it), never a traceback
+                    world.on_death(vid, f"crashed: {type(exc).__name__}: {exc}"[:200])
+                    continue
+                in_flight.extend(sent)
                 world.on_result(vid, tick.k, agent.truth, agent.seq)
             done = world.end_tick()
             if progress is not None:
                 progress(world.k, world.t, list(world.alive), time.monotonic() - t0)
             if done:
                 break
-        for agent in agents.values():
+        for vid, agent in agents.items():
+            if vid in world.dead and str(world.dead[vid].get("reason", "")).startswith("crashed"):
+                continue                   # its state is what crashed it: nothing more to log
             agent.finish()
         return world.finish()
     finally:
