@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from world.analysis.tracking_metrics import OSPA_C_M, ospa
+from world.analysis.tracking_metrics import OSPA_C_M, ospa, positions_by_time
 
 
 def _contacts_world(a, vid: int):
@@ -62,10 +62,7 @@ def fig_sonar(a, path: Path) -> Path | None:
     ax1.set_ylabel("north (m)")
     ax1.set_title(_title(a, f"vehicle {vid}: sonar contacts (truth layer) and its beliefs"))
     ax1.legend(loc="best", fontsize=7, ncol=2)
-    at: dict[float, dict[int, np.ndarray]] = {}
-    for v, sv in a.series.items():
-        for t, x in zip(sv.t, sv.x):
-            at.setdefault(round(float(t), 6), {})[v] = x[6:8]
+    at = positions_by_time(a.series)
     for v, sv in sorted(a.series.items()):
         series: list[float] = []
         for t, r in zip(sv.t, sv.rows):

@@ -43,16 +43,22 @@ def assign(X: np.ndarray, Y: np.ndarray, c: float = OSPA_C_M) -> list[tuple[int,
     return [(int(i), int(j), float(D[i, j])) for i, j in zip(r, k) if D[i, j] < c]
 
 
+def positions_by_time(series: dict) -> dict[float, dict[int, np.ndarray]]:
+    """Sample time (rounded to 1 us) -> {vehicle id: true (x, y)} over every vehicle's logged samples."""
+    at: dict[float, dict[int, np.ndarray]] = {}
+    for vid, s in series.items():
+        for t, x in zip(s.t, s.x):
+            at.setdefault(round(float(t), 6), {})[vid] = x[6:8]
+    return at
+
+
 def tracking_stats(series: dict, c: float = OSPA_C_M) -> dict:
     """OSPA, assigned peer error and identity swaps over every observer's logged samples.
 
     ``series``: vehicle id -> metrics.VehicleSeries (true state ``x`` and the raw step rows with
     ``peers`` / ``peer_pos``); the true peers of an observer at a sample are the other vehicles
     logged at the same time."""
-    at: dict[float, dict[int, np.ndarray]] = {}
-    for vid, s in series.items():
-        for t, x in zip(s.t, s.x):
-            at.setdefault(round(float(t), 6), {})[vid] = x[6:8]
+    at = positions_by_time(series)
     ospas, errs = [], []
     swaps = 0
     for vid, s in series.items():
